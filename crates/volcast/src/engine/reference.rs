@@ -1,0 +1,137 @@
+//! The reference engine: a plain ray marcher in double precision that defines the
+//! correct image. No empty-space skipping, no early termination; every sample on the
+//! fixed grid of [`crate::ray`] is evaluated. Tiles are rendered in parallel.
+
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::Instant;
+
+use rayon::prelude::*;
+
+use crate::camera::Camera;
+use crate::classify::ClassificationTable;
+use crate::composite::Accumulator;
+use crate::frame::Frame;
+use crate::interp::{gradient, trilinear, Voxel};
+use crate::math::Vec3;
+use crate::ray::{index_point, pixel_model_ray, sample_span};
+use crate::scene::{Mode, Scene};
+use crate::stats::Stats;
+use crate::volume::{Volume, VoxelData};
+
+/// Side of the square tiles the reference engine hands to its threads.
+const TILE: u32 = 16;
+
+/// Callback after each finished tile: (tiles done, tiles in all).
+pub type Progress<'a> = &'a (dyn Fn(u64, u64) + Sync);
+
+/// Renders one pixel: the exact value of the sample sum the fast engines approximate.
+pub fn render_pixel(scene: &Scene, table: &ClassificationTable, camera: &Camera, px: u32, py: u32) -> [f32; 4] {
+    let v = &*scene.volume;
+    match v.data() {
+        VoxelData::U8(d) => pixel(d, v, scene, table, camera, px, py),
+        VoxelData::U16(d) => pixel(d, v, scene, table, camera, px, py),
+        VoxelData::I16(d) => pixel(d, v, scene, table, camera, px, py),
+        VoxelData::F32(d) => pixel(d, v, scene, table, camera, px, py),
+    }
+}
+
+fn pixel<T: Voxel>(
+    data: &[T],
+    volume: &Volume,
+    scene: &Scene,
+    table: &ClassificationTable,
+    camera: &Camera,
+    px: u32,
+    py: u32,
+) -> [f32; 4] {
+    let ray = pixel_model_ray(volume, camera, px, py);
+    let dt = scene.step();
+    let Some(span) = sample_span(volume, &ray, dt) else {
+        return [0.0; 4];
+    };
+    let dims = volume.dims();
+    let spacing = Vec3::from(volume.spacing());
+    let inv = Vec3::new(1.0 / spacing.x, 1.0 / spacing.y, 1.0 / spacing.z);
+    match scene.mode {
+        Mode::Dvr => {
+            let mut acc = Accumulator::default();
+            let to_eye = -ray.dir;
+            for i in 0..span.count {
+                let p = index_point(&ray, span.t(i, dt), inv);
+                let value = trilinear(data, dims, p);
+                let c = table.classify(value);
+                if c[3] <= 0.0 {
+                    continue;
+                }
+                let mut rgb = [c[0], c[1], c[2]];
+                if let Some(light) = &scene.lighting {
+                    rgb = light.shade(rgb, gradient(data, dims, p, spacing), to_eye);
+                }
+                acc.add(rgb, c[3]);
+            }
+            acc.to_rgba()
+        }
+        Mode::Mip => {
+            let mut best = f64::NEG_INFINITY;
+            for i in 0..span.count {
+                let p = index_point(&ray, span.t(i, dt), inv);
+                best = best.max(trilinear(data, dims, p));
+            }
+            let c = table.base.lookup(best);
+            [
+                (c[0] * c[3]) as f32,
+                (c[1] * c[3]) as f32,
+                (c[2] * c[3]) as f32,
+                c[3] as f32,
+            ]
+        }
+    }
+}
+
+/// Renders the whole frame on the current rayon pool.
+pub fn render(scene: &Scene, camera: &Camera, progress: Option<Progress>) -> (Frame, Stats) {
+    let start = Instant::now();
+    let volume = &*scene.volume;
+    let table = ClassificationTable::new(&scene.tf, volume.value_range(), scene.step_voxels);
+    let (w, h) = (camera.width(), camera.height());
+    let tiles_x = w.div_ceil(TILE);
+    let tiles_y = h.div_ceil(TILE);
+    let total = (tiles_x * tiles_y) as u64;
+    let done = AtomicU64::new(0);
+    let tiles: Vec<(u32, u32, Vec<[f32; 4]>)> = (0..tiles_x * tiles_y)
+        .into_par_iter()
+        .map(|t| {
+            let (x0, y0) = ((t % tiles_x) * TILE, (t / tiles_x) * TILE);
+            let (x1, y1) = ((x0 + TILE).min(w), (y0 + TILE).min(h));
+            let mut px = Vec::with_capacity(((x1 - x0) * (y1 - y0)) as usize);
+            for y in y0..y1 {
+                for x in x0..x1 {
+                    px.push(render_pixel(scene, &table, camera, x, y));
+                }
+            }
+            let n = done.fetch_add(1, Ordering::Relaxed) + 1;
+            if let Some(p) = progress {
+                p(n, total);
+            }
+            (x0, y0, px)
+        })
+        .collect();
+    let mut frame = Frame::new(w, h);
+    for (x0, y0, px) in tiles {
+        let tw = (x0 + TILE).min(w) - x0;
+        for (i, rgba) in px.into_iter().enumerate() {
+            frame.set(x0 + i as u32 % tw, y0 + i as u32 / tw, rgba);
+        }
+    }
+    let stats = Stats {
+        engine: "reference".into(),
+        simd: "scalar-f64".into(),
+        threads: rayon::current_num_threads(),
+        width: w,
+        height: h,
+        frame_ms: start.elapsed().as_secs_f64() * 1e3,
+        k_used: 1,
+        ..Stats::default()
+    };
+    (frame, stats)
+}

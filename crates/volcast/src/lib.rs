@@ -1,0 +1,34 @@
+//! volcast core: volumes, cameras, transfer functions and the ray-casting engines.
+//!
+//! No file formats, no command line, no printing: those live in `volcast-io` and
+//! `volcast-cli`. One entry point renders: [`Renderer::render`].
+
+pub mod camera;
+pub mod classify;
+pub mod composite;
+pub mod engine;
+pub mod error;
+pub mod frame;
+pub mod interp;
+pub mod math;
+pub mod options;
+pub mod phantom;
+pub mod presets;
+pub mod ray;
+pub mod render;
+pub mod scene;
+pub mod shading;
+pub mod stats;
+pub mod transfer;
+pub mod volume;
+
+pub use camera::{Camera, Projection};
+pub use error::VolcastError;
+pub use frame::Frame;
+pub use options::{EngineKind, RenderOptions};
+pub use render::Renderer;
+pub use scene::{Mode, Scene};
+pub use shading::Lighting;
+pub use stats::Stats;
+pub use transfer::TransferFunction;
+pub use volume::{Volume, VoxelData, VoxelType};

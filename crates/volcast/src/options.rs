@@ -1,0 +1,169 @@
+//! The engines' knobs, named as in the paper (DESIGN.md §3).
+
+use crate::VolcastError;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum EngineKind {
+    /// Plain double-precision ray marcher: defines the correct image.
+    Reference,
+    /// The fast kernels with inline per-ray octree traversal, no streaming.
+    Conventional,
+    /// The paper's producer/consumer ray caster.
+    Streaming,
+}
+
+impl EngineKind {
+    pub fn parse(s: &str) -> Option<EngineKind> {
+        match s.to_ascii_lowercase().as_str() {
+            "reference" => Some(EngineKind::Reference),
+            "conventional" => Some(EngineKind::Conventional),
+            "streaming" => Some(EngineKind::Streaming),
+            _ => None,
+        }
+    }
+    pub fn name(self) -> &'static str {
+        match self {
+            EngineKind::Reference => "reference",
+            EngineKind::Conventional => "conventional",
+            EngineKind::Streaming => "streaming",
+        }
+    }
+}
+
+/// How tiles go to render workers.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Assignment {
+    /// Round-robin in Z (Morton) order, fixed before the frame (the paper).
+    StaticZOrder,
+    /// Workers take the next tile from a shared queue.
+    Dynamic,
+}
+
+/// How the streaming engine's stages map onto threads.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Pipeline {
+    /// Producer thread(s) feed consumer threads through bounded queues (the paper).
+    Split,
+    /// Each worker produces and renders its own tiles.
+    Fused,
+}
+
+/// Which SIMD code path the fast engines use.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SimdChoice {
+    Auto,
+    Scalar,
+    Avx2,
+    Avx512,
+}
+
+/// What makes an octree node empty.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Emptiness {
+    /// Zero opacity over the node's value range under the current transfer function.
+    Opacity,
+    /// Node maximum below a raw-value threshold (the paper's alternative).
+    RawBelow(i64),
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct RenderOptions {
+    pub engine: EngineKind,
+    /// Worker threads; `None` uses every core.
+    pub threads: Option<usize>,
+    /// Stop a ray once its opacity reaches this; `None` disables early termination.
+    pub early_termination: Option<f64>,
+    pub tile_size: u32,
+    /// Approximation interval: traverse every k-th ray; 1 disables approximation.
+    pub k: u32,
+    pub refine: bool,
+    /// Size of the refining bit table as a power of two.
+    pub hash_bits: u32,
+    pub hash_seed: u64,
+    pub leaf_size: usize,
+    pub bricked: bool,
+    pub brick_size: usize,
+    pub prefetch: bool,
+    pub assignment: Assignment,
+    pub pipeline: Pipeline,
+    pub producers: usize,
+    pub simd: SimdChoice,
+    pub emptiness: Emptiness,
+}
+
+impl Default for RenderOptions {
+    fn default() -> RenderOptions {
+        RenderOptions {
+            engine: EngineKind::Reference,
+            threads: None,
+            early_termination: Some(0.99),
+            tile_size: 16,
+            k: 8,
+            refine: true,
+            hash_bits: 10,
+            hash_seed: 0x5eed,
+            leaf_size: 8,
+            bricked: true,
+            brick_size: 32,
+            prefetch: true,
+            assignment: Assignment::StaticZOrder,
+            pipeline: Pipeline::Fused,
+            producers: 1,
+            simd: SimdChoice::Auto,
+            emptiness: Emptiness::Opacity,
+        }
+    }
+}
+
+impl RenderOptions {
+    /// Checks ranges that do not depend on the image.
+    pub fn validate(&self) -> Result<(), VolcastError> {
+        let bad = |m: String| Err(VolcastError::InvalidOption(m));
+        if self.threads == Some(0) {
+            return bad("--threads must be at least 1".into());
+        }
+        if let Some(t) = self.threads {
+            if t > 1024 {
+                return bad(format!("--threads {t} is more than 1024"));
+            }
+        }
+        if let Some(e) = self.early_termination {
+            if !(e.is_finite() && e > 0.0 && e <= 1.0) {
+                return bad(format!(
+                    "--early-termination {e} must be in (0, 1] (or off)"
+                ));
+            }
+        }
+        if self.tile_size == 0 || self.tile_size > 4096 {
+            return bad(format!(
+                "--tile-size {} must be between 1 and 4096",
+                self.tile_size
+            ));
+        }
+        if self.k == 0 || self.k > 256 {
+            return bad(format!("--k {} must be between 1 and 256", self.k));
+        }
+        if self.hash_bits == 0 || self.hash_bits > 24 {
+            return bad(format!(
+                "--hash-bits {} must be between 1 and 24",
+                self.hash_bits
+            ));
+        }
+        if !(self.leaf_size >= 2 && self.leaf_size <= 256 && self.leaf_size.is_power_of_two()) {
+            return bad(format!(
+                "--leaf-size {} must be a power of two from 2 to 256",
+                self.leaf_size
+            ));
+        }
+        if !(4..=256).contains(&self.brick_size) {
+            return bad(format!(
+                "--brick-size {} must be between 4 and 256",
+                self.brick_size
+            ));
+        }
+        if self.producers == 0 {
+            return bad("--producers must be at least 1".into());
+        }
+        Ok(())
+    }
+}

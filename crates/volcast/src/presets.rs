@@ -1,0 +1,111 @@
+//! Named transfer functions (`volcast tf list`).
+
+use crate::transfer::{Domain, TransferFunction};
+use crate::VolcastError;
+
+struct Preset {
+    name: &'static str,
+    about: &'static str,
+    domain: Domain,
+    points: &'static [[f64; 5]],
+}
+
+const PRESETS: &[Preset] = &[
+    Preset {
+        name: "grayscale",
+        about: "linear grey and opacity ramp over the volume's value range",
+        domain: Domain::Relative,
+        points: &[[0.0, 0.0, 0.0, 0.0, 0.0], [1.0, 1.0, 1.0, 1.0, 1.0]],
+    },
+    Preset {
+        name: "shepp-logan",
+        about: "built-in phantom: faint skull, coloured brain features",
+        domain: Domain::Absolute,
+        points: &[
+            [0.0, 0.0, 0.0, 0.0, 0.0],
+            [30.0, 0.0, 0.0, 0.0, 0.0],
+            [51.0, 0.35, 0.45, 0.9, 0.02],
+            [64.0, 0.9, 0.6, 0.2, 0.0],
+            [76.0, 1.0, 0.45, 0.2, 0.35],
+            [90.0, 0.0, 0.0, 0.0, 0.0],
+            [200.0, 0.0, 0.0, 0.0, 0.0],
+            [255.0, 0.95, 0.92, 0.85, 0.08],
+        ],
+    },
+    Preset {
+        name: "foot",
+        about: "paper dataset foot: translucent skin, white bone",
+        domain: Domain::Absolute,
+        points: &[
+            [0.0, 0.0, 0.0, 0.0, 0.0],
+            [25.0, 0.0, 0.0, 0.0, 0.0],
+            [40.0, 0.85, 0.55, 0.45, 0.03],
+            [70.0, 0.85, 0.55, 0.45, 0.03],
+            [85.0, 0.9, 0.9, 0.85, 0.0],
+            [95.0, 0.95, 0.95, 0.9, 0.4],
+            [255.0, 1.0, 1.0, 1.0, 0.9],
+        ],
+    },
+    Preset {
+        name: "aneurism",
+        about: "paper dataset aneurism: contrast-filled vessels",
+        domain: Domain::Absolute,
+        points: &[
+            [0.0, 0.0, 0.0, 0.0, 0.0],
+            [40.0, 0.0, 0.0, 0.0, 0.0],
+            [80.0, 0.8, 0.2, 0.15, 0.2],
+            [150.0, 1.0, 0.6, 0.4, 0.6],
+            [255.0, 1.0, 1.0, 0.9, 0.9],
+        ],
+    },
+    Preset {
+        name: "engine",
+        about: "paper dataset engine: translucent block, opaque dense parts",
+        domain: Domain::Absolute,
+        points: &[
+            [0.0, 0.0, 0.0, 0.0, 0.0],
+            [60.0, 0.0, 0.0, 0.0, 0.0],
+            [90.0, 0.4, 0.55, 0.8, 0.04],
+            [160.0, 0.4, 0.55, 0.8, 0.04],
+            [180.0, 1.0, 0.8, 0.5, 0.5],
+            [255.0, 1.0, 0.9, 0.8, 0.9],
+        ],
+    },
+    Preset {
+        name: "fuel",
+        about: "paper dataset fuel: the injected plume, hot core",
+        domain: Domain::Absolute,
+        points: &[
+            [0.0, 0.0, 0.0, 0.0, 0.0],
+            [10.0, 0.0, 0.0, 0.0, 0.0],
+            [30.0, 0.2, 0.3, 0.9, 0.05],
+            [100.0, 0.9, 0.8, 0.2, 0.2],
+            [255.0, 1.0, 0.3, 0.1, 0.6],
+        ],
+    },
+];
+
+/// Looks up a preset by name.
+pub fn preset(name: &str) -> Result<TransferFunction, VolcastError> {
+    let p = PRESETS
+        .iter()
+        .find(|p| p.name == name)
+        .ok_or_else(|| VolcastError::UnknownPreset(name.to_string()))?;
+    TransferFunction::new(p.name, p.domain, p.points.to_vec())
+}
+
+/// (name, description) of every preset.
+pub fn list() -> Vec<(&'static str, &'static str)> {
+    PRESETS.iter().map(|p| (p.name, p.about)).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn every_preset_is_valid() {
+        for (name, _) in super::list() {
+            super::preset(name).unwrap();
+        }
+        assert!(super::preset("nope").is_err());
+    }
+}

@@ -1,0 +1,311 @@
+//! A regular grid of scalar samples, kept in the voxel type it was loaded with.
+//!
+//! Index space: voxel `(i, j, k)` sits at the continuous index point `(i, j, k)`; the
+//! volume's box spans `[-0.5, n - 0.5]` on each axis (cell convention), so a volume one
+//! voxel thick still renders as a slab one spacing thick. Model space is index space
+//! scaled by the spacing; world space adds the direction matrix and the origin.
+
+use crate::math::{Mat3, Vec3};
+use crate::VolcastError;
+
+/// The voxel types the engines read directly. Other input types are converted to one of
+/// these by the readers (see `volcast-io`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum VoxelType {
+    U8,
+    U16,
+    I16,
+    F32,
+}
+
+impl VoxelType {
+    pub fn size_bytes(self) -> usize {
+        match self {
+            VoxelType::U8 => 1,
+            VoxelType::U16 | VoxelType::I16 => 2,
+            VoxelType::F32 => 4,
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            VoxelType::U8 => "uint8",
+            VoxelType::U16 => "uint16",
+            VoxelType::I16 => "int16",
+            VoxelType::F32 => "float32",
+        }
+    }
+
+    /// Parses the names used in Open SciVis file names and on the command line.
+    pub fn parse(s: &str) -> Option<VoxelType> {
+        match s.to_ascii_lowercase().as_str() {
+            "uint8" | "u8" | "uchar" | "unsigned char" => Some(VoxelType::U8),
+            "uint16" | "u16" | "ushort" | "unsigned short" => Some(VoxelType::U16),
+            "int16" | "i16" | "short" => Some(VoxelType::I16),
+            "float32" | "f32" | "float" => Some(VoxelType::F32),
+            _ => None,
+        }
+    }
+}
+
+/// Voxel values, x fastest, then y, then z.
+#[derive(Debug, Clone, PartialEq)]
+pub enum VoxelData {
+    U8(Vec<u8>),
+    U16(Vec<u16>),
+    I16(Vec<i16>),
+    F32(Vec<f32>),
+}
+
+impl VoxelData {
+    pub fn len(&self) -> usize {
+        match self {
+            VoxelData::U8(v) => v.len(),
+            VoxelData::U16(v) => v.len(),
+            VoxelData::I16(v) => v.len(),
+            VoxelData::F32(v) => v.len(),
+        }
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    pub fn voxel_type(&self) -> VoxelType {
+        match self {
+            VoxelData::U8(_) => VoxelType::U8,
+            VoxelData::U16(_) => VoxelType::U16,
+            VoxelData::I16(_) => VoxelType::I16,
+            VoxelData::F32(_) => VoxelType::F32,
+        }
+    }
+
+    /// The value at a linear index, as f64.
+    #[inline]
+    pub fn get(&self, index: usize) -> f64 {
+        match self {
+            VoxelData::U8(v) => v[index] as f64,
+            VoxelData::U16(v) => v[index] as f64,
+            VoxelData::I16(v) => v[index] as f64,
+            VoxelData::F32(v) => v[index] as f64,
+        }
+    }
+
+    /// The value at a linear index, as f32 (exact for every integer type).
+    #[inline]
+    pub fn get_f32(&self, index: usize) -> f32 {
+        match self {
+            VoxelData::U8(v) => v[index] as f32,
+            VoxelData::U16(v) => v[index] as f32,
+            VoxelData::I16(v) => v[index] as f32,
+            VoxelData::F32(v) => v[index],
+        }
+    }
+
+    /// Minimum and maximum over all finite values; `None` when there is none.
+    fn finite_range(&self) -> Option<(f64, f64)> {
+        fn fold<T: Copy + Into<f64>>(v: &[T]) -> Option<(f64, f64)> {
+            let mut lo = f64::INFINITY;
+            let mut hi = f64::NEG_INFINITY;
+            for &x in v {
+                let x: f64 = x.into();
+                if x.is_finite() {
+                    lo = lo.min(x);
+                    hi = hi.max(x);
+                }
+            }
+            (lo <= hi).then_some((lo, hi))
+        }
+        match self {
+            VoxelData::U8(v) => fold(v),
+            VoxelData::U16(v) => fold(v),
+            VoxelData::I16(v) => fold(v),
+            VoxelData::F32(v) => fold(v),
+        }
+    }
+}
+
+/// A scalar volume with its geometry.
+#[derive(Debug, Clone)]
+pub struct Volume {
+    dims: [usize; 3],
+    spacing: [f64; 3],
+    origin: [f64; 3],
+    /// Columns are the world directions of the index axes i, j, k (unit vectors).
+    direction: Mat3,
+    data: VoxelData,
+    range: (f64, f64),
+}
+
+impl Volume {
+    /// Builds a volume with unit spacing, zero origin and identity orientation.
+    pub fn new(dims: [usize; 3], data: VoxelData) -> Result<Volume, VolcastError> {
+        if dims.contains(&0) {
+            return Err(VolcastError::InvalidVolume(format!(
+                "dimensions {}x{}x{} contain a zero",
+                dims[0], dims[1], dims[2]
+            )));
+        }
+        let count = dims
+            .iter()
+            .try_fold(1usize, |acc, &d| acc.checked_mul(d))
+            .ok_or_else(|| VolcastError::InvalidVolume("dimensions overflow".into()))?;
+        if count != data.len() {
+            return Err(VolcastError::InvalidVolume(format!(
+                "dimensions {}x{}x{} need {} voxels but {} were given",
+                dims[0],
+                dims[1],
+                dims[2],
+                count,
+                data.len()
+            )));
+        }
+        if count > (1usize << 36) {
+            return Err(VolcastError::InvalidVolume(format!(
+                "{count} voxels exceed the supported 2^36"
+            )));
+        }
+        let range = data.finite_range().unwrap_or((0.0, 0.0));
+        Ok(Volume {
+            dims,
+            spacing: [1.0; 3],
+            origin: [0.0; 3],
+            direction: Mat3::identity(),
+            data,
+            range,
+        })
+    }
+
+    /// Sets the spacing between voxel centres (world units, usually mm).
+    pub fn with_spacing(mut self, spacing: [f64; 3]) -> Result<Volume, VolcastError> {
+        if spacing.iter().any(|s| !s.is_finite() || *s <= 0.0) {
+            return Err(VolcastError::InvalidVolume(format!(
+                "spacing {:?} must be finite and positive",
+                spacing
+            )));
+        }
+        self.spacing = spacing;
+        Ok(self)
+    }
+
+    /// Sets the world position of voxel (0, 0, 0).
+    pub fn with_origin(mut self, origin: [f64; 3]) -> Result<Volume, VolcastError> {
+        if origin.iter().any(|s| !s.is_finite()) {
+            return Err(VolcastError::InvalidVolume(format!(
+                "origin {:?} must be finite",
+                origin
+            )));
+        }
+        self.origin = origin;
+        Ok(self)
+    }
+
+    /// Sets the orientation: column `c` is the world direction of index axis `c`.
+    /// The columns are normalised; a singular matrix is refused.
+    pub fn with_direction(mut self, columns: [[f64; 3]; 3]) -> Result<Volume, VolcastError> {
+        let mut cols = [Vec3::ZERO; 3];
+        for (c, col) in columns.iter().enumerate() {
+            let v = Vec3::new(col[0], col[1], col[2]);
+            let len = v.length();
+            if !len.is_finite() || len < 1e-12 {
+                return Err(VolcastError::InvalidVolume(format!(
+                    "direction column {c} {:?} is degenerate",
+                    col
+                )));
+            }
+            cols[c] = v / len;
+        }
+        let m = Mat3::from_columns(cols[0], cols[1], cols[2]);
+        if m.determinant().abs() < 1e-6 {
+            return Err(VolcastError::InvalidVolume(
+                "direction matrix is singular".into(),
+            ));
+        }
+        self.direction = m;
+        Ok(self)
+    }
+
+    pub fn dims(&self) -> [usize; 3] {
+        self.dims
+    }
+    pub fn spacing(&self) -> [f64; 3] {
+        self.spacing
+    }
+    pub fn origin(&self) -> [f64; 3] {
+        self.origin
+    }
+    pub fn direction(&self) -> Mat3 {
+        self.direction
+    }
+    pub fn data(&self) -> &VoxelData {
+        &self.data
+    }
+    pub fn voxel_type(&self) -> VoxelType {
+        self.data.voxel_type()
+    }
+    /// Minimum and maximum of the finite voxel values.
+    pub fn value_range(&self) -> (f64, f64) {
+        self.range
+    }
+    pub fn voxel_count(&self) -> usize {
+        self.data.len()
+    }
+    pub fn size_bytes(&self) -> usize {
+        self.voxel_count() * self.voxel_type().size_bytes()
+    }
+
+    /// Linear index of voxel (i, j, k).
+    #[inline]
+    pub fn index(&self, i: usize, j: usize, k: usize) -> usize {
+        i + self.dims[0] * (j + self.dims[1] * k)
+    }
+
+    /// The value of voxel (i, j, k).
+    #[inline]
+    pub fn value(&self, i: usize, j: usize, k: usize) -> f64 {
+        self.data.get(self.index(i, j, k))
+    }
+
+    /// The smallest spacing: the length of one "voxel" step along a ray.
+    pub fn unit_step(&self) -> f64 {
+        self.spacing[0].min(self.spacing[1]).min(self.spacing[2])
+    }
+
+    /// Lower and upper corners of the volume's box in model space (cell convention).
+    pub fn model_bounds(&self) -> (Vec3, Vec3) {
+        let s = Vec3::from(self.spacing);
+        let hi = Vec3::new(
+            self.dims[0] as f64 - 0.5,
+            self.dims[1] as f64 - 0.5,
+            self.dims[2] as f64 - 0.5,
+        );
+        (Vec3::splat(-0.5).mul(s), hi.mul(s))
+    }
+
+    /// Model space (index × spacing) to world space.
+    pub fn model_to_world(&self, p: Vec3) -> Vec3 {
+        self.direction * p + Vec3::from(self.origin)
+    }
+
+    /// World space to model space.
+    pub fn world_to_model(&self, p: Vec3) -> Vec3 {
+        self.direction.inverse() * (p - Vec3::from(self.origin))
+    }
+
+    /// World direction to model direction.
+    pub fn world_dir_to_model(&self, d: Vec3) -> Vec3 {
+        self.direction.inverse() * d
+    }
+
+    /// The centre of the volume's box in world space.
+    pub fn world_center(&self) -> Vec3 {
+        let (lo, hi) = self.model_bounds();
+        self.model_to_world((lo + hi) * 0.5)
+    }
+
+    /// Radius of the sphere around the box (world units).
+    pub fn bounding_radius(&self) -> f64 {
+        let (lo, hi) = self.model_bounds();
+        (hi - lo).length() * 0.5
+    }
+}
