@@ -1,0 +1,181 @@
+//! Headerless raw volumes: `name_XxYxZ_type.raw` (Open SciVis naming) gives dims and type;
+//! flags override; `.raw.gz` is decompressed on the fly. Little-endian, x fastest.
+
+use std::fs::File;
+use std::io::Read;
+use std::path::Path;
+
+use flate2::read::GzDecoder;
+use volcast::{Volume, VoxelData, VoxelType};
+
+use crate::{IoError, LoadOptions, Loaded};
+
+/// Dims and type from an Open SciVis file name, e.g. `engine_256x256x128_uint8.raw`.
+pub fn parse_scivis_name(file_name: &str) -> Option<([usize; 3], VoxelType)> {
+    let stem = file_name
+        .strip_suffix(".gz")
+        .unwrap_or(file_name)
+        .strip_suffix(".raw")?;
+    let mut parts = stem.rsplitn(3, '_');
+    let ty = VoxelType::parse(parts.next()?)?;
+    let dims_text = parts.next()?;
+    let d: Vec<usize> = dims_text
+        .split('x')
+        .map(|s| s.parse().ok())
+        .collect::<Option<_>>()?;
+    (d.len() == 3).then(|| ([d[0], d[1], d[2]], ty))
+}
+
+/// Reads a raw volume.
+pub fn load_raw(path: &Path, options: &LoadOptions) -> Result<Loaded, IoError> {
+    let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("");
+    let inferred = parse_scivis_name(name);
+    let dims = options.dims.or(inferred.map(|i| i.0)).ok_or_else(|| {
+        IoError::invalid(
+            path,
+            "cannot tell the dimensions: name the file like name_256x256x128_uint8.raw or pass --dims X,Y,Z",
+        )
+    })?;
+    let ty = options
+        .voxel_type
+        .or(inferred.map(|i| i.1))
+        .ok_or_else(|| {
+            IoError::invalid(
+                path,
+                "cannot tell the voxel type: pass --type uint8|uint16|int16|float32",
+            )
+        })?;
+    if dims.contains(&0) {
+        return Err(IoError::invalid(
+            path,
+            format!("dimensions {dims:?} contain a zero"),
+        ));
+    }
+    let count = dims
+        .iter()
+        .try_fold(1u64, |a, &d| a.checked_mul(d as u64))
+        .filter(|&c| c <= 1 << 36)
+        .ok_or_else(|| IoError::invalid(path, format!("dimensions {dims:?} are too large")))?;
+    let want = count * ty.size_bytes() as u64;
+    let gz = name.ends_with(".gz");
+    let file = File::open(path).map_err(|e| IoError::os(path, e))?;
+    let bytes = if gz {
+        let mut buf = Vec::new();
+        // Read at most one byte more than needed: enough to tell "too long" without
+        // letting a huge stream allocate without bound.
+        GzDecoder::new(file)
+            .take(want + 1)
+            .read_to_end(&mut buf)
+            .map_err(|e| IoError::invalid(path, format!("gzip stream is damaged: {e}")))?;
+        buf
+    } else {
+        let len = file.metadata().map_err(|e| IoError::os(path, e))?.len();
+        if len != want {
+            return Err(size_mismatch(path, dims, ty, want, len));
+        }
+        let mut buf = Vec::with_capacity(want as usize);
+        file.take(want)
+            .read_to_end(&mut buf)
+            .map_err(|e| IoError::os(path, e))?;
+        buf
+    };
+    if bytes.len() as u64 != want {
+        return Err(size_mismatch(path, dims, ty, want, bytes.len() as u64));
+    }
+    let data = decode_le(&bytes, ty);
+    let mut volume = Volume::new(dims, data).map_err(|e| IoError::invalid(path, e.to_string()))?;
+    if let Some(s) = options.spacing {
+        volume = volume
+            .with_spacing(s)
+            .map_err(|e| IoError::invalid(path, e.to_string()))?;
+    }
+    Ok(Loaded {
+        volume,
+        format: if gz {
+            "raw (gzip)".into()
+        } else {
+            "raw".into()
+        },
+        notes: vec![],
+        source: Some(path.to_path_buf()),
+    })
+}
+
+fn size_mismatch(path: &Path, dims: [usize; 3], ty: VoxelType, want: u64, got: u64) -> IoError {
+    IoError::invalid(
+        path,
+        format!(
+            "holds {got} bytes but {}x{}x{} {} needs {want}; check --dims and --type",
+            dims[0],
+            dims[1],
+            dims[2],
+            ty.name()
+        ),
+    )
+}
+
+/// Little-endian bytes to voxel data.
+pub fn decode_le(bytes: &[u8], ty: VoxelType) -> VoxelData {
+    match ty {
+        VoxelType::U8 => VoxelData::U8(bytes.to_vec()),
+        VoxelType::U16 => VoxelData::U16(
+            bytes
+                .chunks_exact(2)
+                .map(|c| u16::from_le_bytes([c[0], c[1]]))
+                .collect(),
+        ),
+        VoxelType::I16 => VoxelData::I16(
+            bytes
+                .chunks_exact(2)
+                .map(|c| i16::from_le_bytes([c[0], c[1]]))
+                .collect(),
+        ),
+        VoxelType::F32 => VoxelData::F32(
+            bytes
+                .chunks_exact(4)
+                .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+                .collect(),
+        ),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parses_open_scivis_names() {
+        assert_eq!(
+            parse_scivis_name("engine_256x256x128_uint8.raw"),
+            Some(([256, 256, 128], VoxelType::U8))
+        );
+        assert_eq!(
+            parse_scivis_name("foot-lossy_256x256x256_uint8.raw.gz"),
+            Some(([256, 256, 256], VoxelType::U8))
+        );
+        assert_eq!(
+            parse_scivis_name("cranium_256x256x108_int16.raw"),
+            Some(([256, 256, 108], VoxelType::I16))
+        );
+        assert_eq!(parse_scivis_name("volume.raw"), None);
+        assert_eq!(parse_scivis_name("a_1x2_uint8.raw"), None);
+    }
+
+    #[test]
+    fn reads_little_endian_and_checks_the_size() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("t_2x1x1_int16.raw");
+        std::fs::write(&p, [0x01, 0x00, 0xff, 0xff]).unwrap();
+        let v = load_raw(&p, &LoadOptions::default()).unwrap().volume;
+        assert_eq!(v.data(), &VoxelData::I16(vec![1, -1]));
+        let short = dir.path().join("t_3x1x1_int16.raw");
+        std::fs::write(&short, [0u8; 4]).unwrap();
+        let e = load_raw(&short, &LoadOptions::default())
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("t_3x1x1_int16.raw") && e.contains("needs 6"),
+            "{e}"
+        );
+    }
+}
