@@ -12,6 +12,7 @@ pub mod frame;
 pub mod interp;
 pub mod kernel;
 pub mod math;
+pub mod metrics;
 pub mod options;
 pub mod phantom;
 pub mod presets;
