@@ -76,6 +76,10 @@ impl BitTable {
     pub fn clear(&mut self) {
         self.words.iter_mut().for_each(|w| *w = 0);
     }
+    /// The raw bit words, slot `s` at bit `s % 64` of word `s / 64` (for SIMD lookups).
+    pub fn words(&self) -> &[u64] {
+        &self.words
+    }
     pub fn count_ones(&self) -> u32 {
         self.words.iter().map(|w| w.count_ones()).sum()
     }

@@ -1,21 +1,36 @@
 //! The consumer's per-ray kernel: given a ray's fixed sample grid and the sample-index
 //! ranges worth evaluating, interpolate, classify, shade and composite them.
 //!
-//! This first version is a plain scalar f64 loop (the reference's arithmetic restricted
-//! to the ranges); the bricked, SIMD version replaces its insides behind the same API.
+//! One f32 kernel in three code paths chosen once per frame ([`SimdLevel`]): AVX-512
+//! (16 samples at once), AVX2 (8) and a portable scalar loop. Each path reads the voxels
+//! in their native type through a [`VolumeLayout`] (linear or bricked), classifies with
+//! [`ClassificationTable::entries_f32`], shades like [`crate::shading::Lighting::shade`]
+//! and composites front to back; with early termination off it matches
+//! [`crate::engine::reference`] to well within one 8-bit level.
+//!
+//! Samples are taken W at a time from the ranges (a batch may span several ranges; the
+//! order along the ray is kept). A batch's first position is computed in f64 from the
+//! shared ray setup, the others step from it in f32.
 
 use std::ops::Range;
+use std::sync::OnceLock;
 
 use crate::camera::Ray;
 use crate::classify::ClassificationTable;
-use crate::composite::Accumulator;
-use crate::interp::{gradient, trilinear, Voxel};
-use crate::math::Vec3;
 use crate::options::RenderOptions;
 use crate::ray::{index_point, RaySpan};
-use crate::refine::{leaf_of, BitTable, LeafHash};
+use crate::refine::{BitTable, LeafHash, HASH_PRIME};
 use crate::scene::{Mode, Scene};
-use crate::volume::VoxelData;
+use crate::shading::MIN_GRADIENT;
+
+#[cfg(target_arch = "x86_64")]
+mod avx512;
+pub mod layout;
+mod scalar;
+mod simd;
+
+pub use layout::VolumeLayout;
+pub use simd::{available_levels, detect_best, resolve, SimdLevel};
 
 /// Which refining table a ray consults: skip samples whose leaf's slot is unset.
 pub struct LeafFilter<'a> {
@@ -34,24 +49,323 @@ pub struct RayResult {
     pub terminated_early: bool,
 }
 
-/// Per-frame state of the kernel: the classification table and the scene's settings.
+/// Gradient shading in single precision: the constants of `Lighting` and a table of
+/// `c^shininess` over `c ∈ [0, 1]` (linearly interpolated; error below 1e-5).
+#[derive(Debug, Clone)]
+pub(crate) struct LightF32 {
+    pub ambient: f32,
+    pub diffuse: f32,
+    pub specular: f32,
+    pub pow: Vec<f32>,
+    /// `c · pow_scale` is the table position of `c`.
+    pub pow_scale: f32,
+    pub min_gradient: f32,
+}
+
+impl LightF32 {
+    fn new(l: &crate::shading::Lighting) -> LightF32 {
+        // Interpolation error ≈ s²h²/8 with h the table step: keep it below 1e-5.
+        let s = l.shininess.abs().max(1.0);
+        let n = ((s / 0.009).ceil() as usize)
+            .next_power_of_two()
+            .clamp(1024, 1 << 16);
+        let pow: Vec<f32> = (0..=n)
+            .map(|i| (i as f64 / n as f64).powf(l.shininess) as f32)
+            .chain(std::iter::once(1.0))
+            .collect();
+        LightF32 {
+            ambient: l.ambient as f32,
+            diffuse: l.diffuse as f32,
+            specular: l.specular as f32,
+            pow,
+            pow_scale: n as f32,
+            min_gradient: MIN_GRADIENT as f32,
+        }
+    }
+
+    /// `c^shininess` from the table (c in [0, 1]).
+    #[inline(always)]
+    pub fn pow(&self, c: f32) -> f32 {
+        let x = (c * self.pow_scale).clamp(0.0, self.pow_scale);
+        let i = (x as usize).min(self.pow.len() - 3);
+        let w = x - i as f32;
+        let (a, b) = (self.pow[i], self.pow[i + 1]);
+        a + (b - a) * w
+    }
+}
+
+/// The per-frame constants every code path reads.
+pub(crate) struct Shared {
+    pub mode: Mode,
+    /// Table position of a value: `(v - lo) * scale`, clamped to `[0, LUT_SIZE - 1]`.
+    pub lo: f32,
+    pub scale: f32,
+    /// Red, green, blue and step-corrected opacity, one array each (`LUT_SIZE` + 1).
+    pub chan: [Vec<f32>; 4],
+    pub light: Option<LightF32>,
+    /// Stop once the transmittance falls to this (`1 − threshold`).
+    pub t_min: Option<f32>,
+    pub prefetch: bool,
+    /// `1 / (2 · spacing)` per axis: central differences to model units.
+    pub grad_scale: [f32; 3],
+    pub inv_spacing: crate::math::Vec3,
+    pub dt: f64,
+}
+
+/// Per-axis hash tables of a [`LeafFilter`]: the slot of the sample with cell
+/// `(i, j, k)` is `((hx[i] + hy[j] + hz[k]) mod P) & mask`.
+pub(crate) struct FilterTables {
+    key: (LeafHash, usize),
+    pub h: [Vec<u32>; 3],
+    pub mask: u32,
+}
+
+impl FilterTables {
+    fn new(hash: &LeafHash, leaf_size: usize, dims: [usize; 3]) -> FilterTables {
+        let axis = |n: usize, m: u64| -> Vec<u32> {
+            let cells = n.saturating_sub(1).max(1);
+            (0..cells)
+                .map(|c| ((m * (c / leaf_size) as u64) % HASH_PRIME) as u32)
+                .collect()
+        };
+        FilterTables {
+            key: (*hash, leaf_size),
+            h: [
+                axis(dims[0], hash.a),
+                axis(dims[1], hash.b),
+                axis(dims[2], hash.c),
+            ],
+            mask: ((1u64 << hash.bits) - 1) as u32,
+        }
+    }
+
+    /// Slot of the cell with lower corner `(i, j, k)`; equals `hash.slot(leaf_of(..))`.
+    #[inline(always)]
+    pub fn slot(&self, i: usize, j: usize, k: usize) -> u32 {
+        let p = HASH_PRIME as u32;
+        let mut s = self.h[0][i] + self.h[1][j];
+        if s >= p {
+            s -= p;
+        }
+        s += self.h[2][k];
+        if s >= p {
+            s -= p;
+        }
+        s & self.mask
+    }
+}
+
+/// A filter ready for the code paths: its tables and the bit words.
+pub(crate) struct Filter<'f> {
+    pub tables: &'f FilterTables,
+    /// The bit table as 32-bit words (slot `s` at bit `s % 32` of word `s / 32`).
+    pub words: &'f [u32],
+}
+
+impl Filter<'_> {
+    #[inline(always)]
+    pub fn keeps(&self, i: usize, j: usize, k: usize) -> bool {
+        let s = self.tables.slot(i, j, k) as usize;
+        self.words[s >> 5] >> (s & 31) & 1 != 0
+    }
+}
+
+fn words32(bits: &BitTable) -> &[u32] {
+    let w = bits.words();
+    // SAFETY: u64 words reinterpreted as twice as many u32 (alignment 8 ≥ 4). On a
+    // little-endian target slot s lands at bit s % 32 of u32 word s / 32.
+    let w32 = unsafe { std::slice::from_raw_parts(w.as_ptr() as *const u32, w.len() * 2) };
+    if cfg!(target_endian = "little") {
+        w32
+    } else {
+        // Big-endian targets are unsupported for the u32 view; `render_ray` uses the
+        // scalar path with `BitTable::get` there (see `Filter` construction).
+        &[]
+    }
+}
+
+/// The samples of a ray, in order: the sample indices of its ranges clipped to the span.
+pub(crate) struct Indices<'r> {
+    ranges: &'r [Range<u32>],
+    next: usize,
+    cur: u32,
+    end: u32,
+    limit: u32,
+}
+
+impl<'r> Indices<'r> {
+    pub fn new(ranges: &'r [Range<u32>], count: usize) -> Indices<'r> {
+        Indices {
+            ranges,
+            next: 0,
+            cur: 0,
+            end: 0,
+            limit: count.min(u32::MAX as usize) as u32,
+        }
+    }
+
+    fn next_range(&mut self) -> bool {
+        while self.next < self.ranges.len() {
+            let r = &self.ranges[self.next];
+            self.next += 1;
+            // Ranges are sorted and disjoint; clipping to the cursor keeps any other
+            // input in order without repeating a sample.
+            let (s, e) = (r.start.max(self.cur), r.end.min(self.limit));
+            if s < e {
+                self.cur = s;
+                self.end = e;
+                return true;
+            }
+        }
+        false
+    }
+
+    /// Writes the next up to `buf.len()` sample indices; returns how many.
+    #[inline(always)]
+    pub fn fill(&mut self, buf: &mut [u32]) -> usize {
+        let w = buf.len();
+        let mut n = 0;
+        while n < w {
+            if self.cur >= self.end && !self.next_range() {
+                break;
+            }
+            let take = ((self.end - self.cur) as usize).min(w - n);
+            for (k, slot) in buf[n..n + take].iter_mut().enumerate() {
+                *slot = self.cur + k as u32;
+            }
+            n += take;
+            self.cur += take as u32;
+        }
+        n
+    }
+
+    /// The sample index `ahead` samples after the last one handed out (for prefetch).
+    #[inline]
+    pub fn peek(&self, ahead: u32) -> Option<u32> {
+        let left = self.end.saturating_sub(self.cur);
+        if ahead < left {
+            return Some(self.cur + ahead);
+        }
+        let mut ahead = ahead - left;
+        for r in &self.ranges[self.next..] {
+            let (s, e) = (r.start, r.end.min(self.limit));
+            if s >= e {
+                continue;
+            }
+            if ahead < e - s {
+                return Some(s + ahead);
+            }
+            ahead -= e - s;
+        }
+        None
+    }
+}
+
+/// Per-ray constants.
+pub(crate) struct RaySetup<'r> {
+    pub ray: &'r Ray,
+    pub span: &'r RaySpan,
+    /// Index-space step between samples.
+    pub d: [f32; 3],
+    /// Towards the eye (model space, unit).
+    pub to_eye: [f32; 3],
+}
+
+impl RaySetup<'_> {
+    /// Index-space position of sample `i`, in double precision as every engine has it.
+    #[inline(always)]
+    pub fn point(&self, sh: &Shared, i: u32) -> [f64; 3] {
+        let p = index_point(self.ray, self.span.t(i as usize, sh.dt), sh.inv_spacing);
+        [p.x, p.y, p.z]
+    }
+}
+
+enum LayoutHold<'a> {
+    Owned(VolumeLayout),
+    Borrowed(&'a VolumeLayout),
+}
+
+/// Per-frame state of the kernel: the classification table, the layout, the code path.
 pub struct KernelContext<'a> {
     scene: &'a Scene,
     table: ClassificationTable,
-    early_termination: Option<f64>,
+    shared: Shared,
+    layout: LayoutHold<'a>,
+    level: SimdLevel,
+    simd_name: &'static str,
+    filter_cache: OnceLock<FilterTables>,
 }
 
 impl<'a> KernelContext<'a> {
+    /// A context on the volume's own (linear) array: cheap, no copy. For bricks build a
+    /// [`VolumeLayout`] once and use [`KernelContext::with_layout`].
     pub fn new(scene: &'a Scene, options: &RenderOptions) -> KernelContext<'a> {
-        let table = ClassificationTable::new(
-            &scene.tf,
-            scene.volume.value_range(),
-            scene.step_voxels,
-        );
+        let layout = VolumeLayout::linear(scene.volume.clone());
+        KernelContext::build(scene, options, LayoutHold::Owned(layout))
+    }
+
+    /// A context reading `layout` (built once per volume and reused across frames). A
+    /// layout of another volume is not used: the context falls back to the linear one.
+    pub fn with_layout(
+        scene: &'a Scene,
+        options: &RenderOptions,
+        layout: &'a VolumeLayout,
+    ) -> KernelContext<'a> {
+        let hold = if layout.is_for(&scene.volume) {
+            LayoutHold::Borrowed(layout)
+        } else {
+            LayoutHold::Owned(VolumeLayout::linear(scene.volume.clone()))
+        };
+        KernelContext::build(scene, options, hold)
+    }
+
+    fn build(
+        scene: &'a Scene,
+        options: &RenderOptions,
+        layout: LayoutHold<'a>,
+    ) -> KernelContext<'a> {
+        let volume = &*scene.volume;
+        let table = ClassificationTable::new(&scene.tf, volume.value_range(), scene.step_voxels);
+        let mut chan: [Vec<f32>; 4] = Default::default();
+        for (c, ch) in chan.iter_mut().enumerate() {
+            ch.extend(table.entries_f32.iter().map(|e| e[c]));
+            ch.push(*ch.last().unwrap_or(&0.0));
+        }
+        let spacing = volume.spacing();
+        let inv = crate::math::Vec3::new(1.0 / spacing[0], 1.0 / spacing[1], 1.0 / spacing[2]);
+        let shared = Shared {
+            mode: scene.mode,
+            lo: table.lo as f32,
+            scale: table.scale() as f32,
+            chan,
+            light: scene.lighting.as_ref().map(LightF32::new),
+            t_min: options.early_termination.map(|t| (1.0 - t) as f32),
+            prefetch: options.prefetch,
+            grad_scale: [
+                (0.5 / spacing[0]) as f32,
+                (0.5 / spacing[1]) as f32,
+                (0.5 / spacing[2]) as f32,
+            ],
+            inv_spacing: inv,
+            dt: scene.step(),
+        };
+        let (mut level, mut simd_name) = simd::choose(options.simd);
+        let view_ok = match &layout {
+            LayoutHold::Owned(l) => l.view().simd_ok,
+            LayoutHold::Borrowed(l) => l.view().simd_ok,
+        };
+        if level != SimdLevel::Scalar && (!view_ok || cfg!(target_endian = "big")) {
+            level = SimdLevel::Scalar;
+            simd_name = "scalar (volume too large for 32-bit SIMD offsets)";
+        }
         KernelContext {
             scene,
             table,
-            early_termination: options.early_termination,
+            shared,
+            layout,
+            level,
+            simd_name,
+            filter_cache: OnceLock::new(),
         }
     }
 
@@ -59,9 +373,27 @@ impl<'a> KernelContext<'a> {
         &self.table
     }
 
-    /// Name of the code path that runs (for the stats).
+    /// Name of the code path that runs (for the stats): "avx512", "avx2" or "scalar",
+    /// with a note when the requested level was not available.
     pub fn simd_name(&self) -> &'static str {
-        "scalar-f64"
+        self.simd_name
+    }
+
+    /// The code path that runs.
+    pub fn simd_level(&self) -> SimdLevel {
+        self.level
+    }
+
+    /// "linear" or "bricked-B".
+    pub fn layout_name(&self) -> String {
+        self.layout().name()
+    }
+
+    fn layout(&self) -> &VolumeLayout {
+        match &self.layout {
+            LayoutHold::Owned(l) => l,
+            LayoutHold::Borrowed(l) => l,
+        }
     }
 
     /// Renders one model-space ray over `ranges` (sorted, disjoint sample-index ranges
@@ -73,70 +405,60 @@ impl<'a> KernelContext<'a> {
         ranges: &[Range<u32>],
         filter: Option<&LeafFilter>,
     ) -> RayResult {
-        match self.scene.volume.data() {
-            VoxelData::U8(d) => self.run(d, ray, span, ranges, filter),
-            VoxelData::U16(d) => self.run(d, ray, span, ranges, filter),
-            VoxelData::I16(d) => self.run(d, ray, span, ranges, filter),
-            VoxelData::F32(d) => self.run(d, ray, span, ranges, filter),
-        }
+        let view = self.layout().view();
+        let local;
+        let filter = match filter {
+            None => None,
+            Some(f) => {
+                let key = (*f.hash, f.leaf_size);
+                let dims = view.dims;
+                let cached = self
+                    .filter_cache
+                    .get_or_init(|| FilterTables::new(f.hash, f.leaf_size, dims));
+                let tables = if cached.key == key {
+                    cached
+                } else {
+                    local = FilterTables::new(f.hash, f.leaf_size, dims);
+                    &local
+                };
+                Some(Filter {
+                    tables,
+                    words: words32(f.bits),
+                })
+            }
+        };
+        let dir = ray.dir;
+        let inv = self.shared.inv_spacing;
+        let dt = self.shared.dt;
+        let setup = RaySetup {
+            ray,
+            span,
+            d: [
+                (dir.x * dt * inv.x) as f32,
+                (dir.y * dt * inv.y) as f32,
+                (dir.z * dt * inv.z) as f32,
+            ],
+            to_eye: [-dir.x as f32, -dir.y as f32, -dir.z as f32],
+        };
+        let out = match self.level {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: the level was chosen only after the CPU reported these features.
+            SimdLevel::Avx512 => unsafe {
+                avx512::render(&self.shared, &view, &setup, ranges, filter.as_ref())
+            },
+            _ => scalar::render(&self.shared, &view, &setup, ranges, filter.as_ref()),
+        };
+        self.finish(out)
     }
 
-    fn run<T: Voxel>(
-        &self,
-        data: &[T],
-        ray: &Ray,
-        span: &RaySpan,
-        ranges: &[Range<u32>],
-        filter: Option<&LeafFilter>,
-    ) -> RayResult {
-        let volume = &*self.scene.volume;
-        let dims = volume.dims();
-        let spacing = Vec3::from(volume.spacing());
-        let inv = Vec3::new(1.0 / spacing.x, 1.0 / spacing.y, 1.0 / spacing.z);
-        let dt = self.scene.step();
-        let mut out = RayResult::default();
-        let mut acc = Accumulator::default();
-        let mut best = f64::NEG_INFINITY;
-        'ranges: for r in ranges {
-            for i in r.start..r.end.min(span.count as u32) {
-                let p = index_point(ray, span.t(i as usize, dt), inv);
-                if let Some(f) = filter {
-                    if !f.bits.get(f.hash.slot(leaf_of(p, dims, f.leaf_size))) {
-                        out.samples_skipped += 1;
-                        continue;
-                    }
-                }
-                out.samples_evaluated += 1;
-                let value = trilinear(data, dims, p);
-                match self.scene.mode {
-                    Mode::Mip => best = best.max(value),
-                    Mode::Dvr => {
-                        let c = self.table.classify(value);
-                        if c[3] <= 0.0 {
-                            continue;
-                        }
-                        let mut rgb = [c[0], c[1], c[2]];
-                        if let Some(light) = &self.scene.lighting {
-                            rgb = light.shade(rgb, gradient(data, dims, p, spacing), -ray.dir);
-                        }
-                        acc.add(rgb, c[3]);
-                        if let Some(th) = self.early_termination {
-                            if acc.alpha >= th {
-                                out.terminated_early = true;
-                                break 'ranges;
-                            }
-                        }
-                    }
-                }
-            }
-        }
-        out.rgba = match self.scene.mode {
-            Mode::Dvr => acc.to_rgba(),
+    fn finish(&self, raw: Raw) -> RayResult {
+        let rgba = match self.scene.mode {
+            Mode::Dvr => [raw.rgb[0], raw.rgb[1], raw.rgb[2], 1.0 - raw.transmittance],
             Mode::Mip => {
-                if best == f64::NEG_INFINITY {
+                if raw.max == f32::NEG_INFINITY {
                     [0.0; 4]
                 } else {
-                    let c = self.table.base.lookup(best);
+                    let c = self.table.base.lookup(raw.max as f64);
                     [
                         (c[0] * c[3]) as f32,
                         (c[1] * c[3]) as f32,
@@ -146,6 +468,85 @@ impl<'a> KernelContext<'a> {
                 }
             }
         };
-        out
+        RayResult {
+            rgba,
+            samples_evaluated: raw.evaluated,
+            samples_skipped: raw.skipped,
+            terminated_early: raw.terminated,
+        }
+    }
+}
+
+/// What a code path hands back for one ray.
+pub(crate) struct Raw {
+    pub rgb: [f32; 3],
+    pub transmittance: f32,
+    pub max: f32,
+    pub evaluated: u32,
+    pub skipped: u32,
+    pub terminated: bool,
+}
+
+impl Default for Raw {
+    fn default() -> Raw {
+        Raw {
+            rgb: [0.0; 3],
+            transmittance: 1.0,
+            max: f32::NEG_INFINITY,
+            evaluated: 0,
+            skipped: 0,
+            terminated: false,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn indices_walk_ranges_in_order_and_clip_to_the_span() {
+        let ranges = [0..3, 5..5, 7..12, 20..40];
+        let mut it = Indices::new(&ranges, 25);
+        let mut buf = [0u32; 4];
+        let mut all = Vec::new();
+        loop {
+            let n = it.fill(&mut buf);
+            if n == 0 {
+                break;
+            }
+            all.extend_from_slice(&buf[..n]);
+        }
+        let want: Vec<u32> = (0..3).chain(7..12).chain(20..25).collect();
+        assert_eq!(all, want);
+        let mut it = Indices::new(&ranges, 25);
+        assert_eq!(it.peek(0), Some(0));
+        assert_eq!(it.peek(4), Some(8));
+        let n = it.fill(&mut buf);
+        assert_eq!(n, 4);
+        assert_eq!(it.peek(0), Some(8));
+        assert_eq!(it.peek(4), Some(20));
+        assert_eq!(it.peek(100), None);
+    }
+
+    #[test]
+    fn filter_tables_match_the_shared_hash() {
+        use crate::math::Vec3;
+        use crate::refine::leaf_of;
+        let dims = [37, 20, 9];
+        for leaf in [2usize, 4, 8] {
+            for seed in [1u64, 99] {
+                let hash = LeafHash::new(seed, 12);
+                let t = FilterTables::new(&hash, leaf, dims);
+                for k in 0..8 {
+                    for j in 0..19 {
+                        for i in 0..36 {
+                            let p = Vec3::new(i as f64 + 0.5, j as f64 + 0.5, k as f64 + 0.5);
+                            assert_eq!(t.slot(i, j, k), hash.slot(leaf_of(p, dims, leaf)));
+                        }
+                    }
+                }
+            }
+        }
     }
 }

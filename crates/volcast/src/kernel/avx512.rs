@@ -1,0 +1,474 @@
+//! The AVX-512 path: 16 samples at once.
+//!
+//! Voxels are fetched with 32-bit gathers in their native type; for 8- and 16-bit data
+//! one gather returns both x-neighbours of a cell corner (they are adjacent in either
+//! layout), so a trilinear sample costs four gathers. Compositing is a prefix product of
+//! the transmittances over the 16 lanes (a scan, four shuffles), so the colour of a
+//! batch is accumulated without leaving the vector registers.
+
+use std::arch::x86_64::*;
+use std::ops::Range;
+
+use super::layout::{View, VoxelRef};
+use super::scalar;
+use super::{Filter, Indices, Raw, RaySetup, Shared};
+use crate::refine::HASH_PRIME;
+use crate::scene::Mode;
+use crate::transfer::LUT_SIZE;
+
+const W: usize = 16;
+/// Samples ahead of the current batch whose voxels are prefetched.
+const PREFETCH_AHEAD: u32 = 2 * W as u32;
+
+const U8: u8 = 0;
+const U16: u8 = 1;
+const I16: u8 = 2;
+const F32: u8 = 3;
+
+/// Vector constants of one volume view.
+struct Geo {
+    top: [__m512; 3],
+    cmax: [__m512i; 3],
+    stride_y: __m512i,
+    stride_z: __m512i,
+    dx: __m512i,
+    dy: __m512i,
+    dz: __m512i,
+    dyz: __m512i,
+    tables: Option<[*const u32; 3]>,
+    safe: __m512i,
+    check: bool,
+    ptr: *const u8,
+}
+
+/// Renders one ray.
+///
+/// # Safety
+/// The CPU must support AVX-512F, AVX2 and FMA.
+#[target_feature(enable = "avx512f,avx2,fma")]
+pub(crate) unsafe fn render(
+    sh: &Shared,
+    v: &View,
+    ray: &RaySetup,
+    ranges: &[Range<u32>],
+    filter: Option<&Filter>,
+) -> Raw {
+    let (ptr, kind) = match v.data {
+        VoxelRef::U8(d) => (d.as_ptr(), U8),
+        VoxelRef::U16(d) => (d.as_ptr() as *const u8, U16),
+        VoxelRef::I16(d) => (d.as_ptr() as *const u8, I16),
+        VoxelRef::F32(d) => (d.as_ptr() as *const u8, F32),
+    };
+    let seti = |x: usize| _mm512_set1_epi32(x as i32);
+    let geo = Geo {
+        top: [0, 1, 2].map(|a| _mm512_set1_ps((v.dims[a] - 1) as f32)),
+        cmax: [0, 1, 2].map(|a| seti(v.dims[a].saturating_sub(2))),
+        stride_y: seti(v.dims[0]),
+        stride_z: seti(v.dims[0] * v.dims[1]),
+        dx: seti(v.delta[0]),
+        dy: seti(v.delta[1]),
+        dz: seti(v.delta[2]),
+        dyz: seti(v.delta[1] + v.delta[2]),
+        tables: v
+            .tables
+            .map(|t| [t[0].as_ptr(), t[1].as_ptr(), t[2].as_ptr()]),
+        safe: seti(v.pair_safe_max.min(i32::MAX as usize)),
+        check: v.pair_check,
+        ptr,
+    };
+    match kind {
+        U8 => run::<U8>(sh, v, &geo, ray, ranges, filter),
+        U16 => run::<U16>(sh, v, &geo, ray, ranges, filter),
+        I16 => run::<I16>(sh, v, &geo, ray, ranges, filter),
+        _ => run::<F32>(sh, v, &geo, ray, ranges, filter),
+    }
+}
+
+/// Lower cell corner and weight along one axis (clamped as `interp::trilinear`).
+#[target_feature(enable = "avx512f,avx2,fma")]
+#[inline]
+fn cell(x: __m512, top: __m512, cmax: __m512i) -> (__m512i, __m512) {
+    // max first: a NaN position becomes 0 (and stays inside the volume).
+    let xc = _mm512_min_ps(_mm512_max_ps(x, _mm512_setzero_ps()), top);
+    let i = _mm512_min_epi32(_mm512_cvttps_epi32(xc), cmax);
+    let i = _mm512_max_epi32(i, _mm512_setzero_si512());
+    (i, _mm512_sub_ps(xc, _mm512_cvtepi32_ps(i)))
+}
+
+#[target_feature(enable = "avx512f,avx2,fma")]
+#[inline]
+unsafe fn gather_u32(m: __mmask16, idx: __m512i, table: *const u32) -> __m512i {
+    _mm512_mask_i32gather_epi32::<4>(_mm512_setzero_si512(), m, idx, table as *const _)
+}
+
+#[target_feature(enable = "avx512f,avx2,fma")]
+#[inline]
+unsafe fn gather_f32(m: __mmask16, idx: __m512i, table: *const f32) -> __m512 {
+    _mm512_mask_i32gather_ps::<4>(_mm512_setzero_ps(), m, idx, table as *const _)
+}
+
+/// Offset of the lower corner of cells `(i, j, k)`.
+#[target_feature(enable = "avx512f,avx2,fma")]
+#[inline]
+unsafe fn offset(g: &Geo, m: __mmask16, c: [__m512i; 3]) -> __m512i {
+    match g.tables {
+        Some(t) => _mm512_add_epi32(
+            _mm512_add_epi32(gather_u32(m, c[0], t[0]), gather_u32(m, c[1], t[1])),
+            gather_u32(m, c[2], t[2]),
+        ),
+        None => _mm512_add_epi32(
+            c[0],
+            _mm512_add_epi32(
+                _mm512_mullo_epi32(c[1], g.stride_y),
+                _mm512_mullo_epi32(c[2], g.stride_z),
+            ),
+        ),
+    }
+}
+
+/// The two x-neighbours of a corner row starting at `off` (both layouts keep them adjacent).
+#[target_feature(enable = "avx512f,avx2,fma")]
+#[inline]
+unsafe fn pair<const K: u8>(g: &Geo, m: __mmask16, off: __m512i) -> (__m512, __m512) {
+    let z = _mm512_setzero_si512();
+    match K {
+        U8 => {
+            let w = _mm512_mask_i32gather_epi32::<1>(z, m, off, g.ptr as *const _);
+            let ff = _mm512_set1_epi32(0xFF);
+            (
+                _mm512_cvtepi32_ps(_mm512_and_si512(w, ff)),
+                _mm512_cvtepi32_ps(_mm512_and_si512(_mm512_srli_epi32::<8>(w), ff)),
+            )
+        }
+        U16 => {
+            let w = _mm512_mask_i32gather_epi32::<2>(z, m, off, g.ptr as *const _);
+            (
+                _mm512_cvtepi32_ps(_mm512_and_si512(w, _mm512_set1_epi32(0xFFFF))),
+                _mm512_cvtepi32_ps(_mm512_srli_epi32::<16>(w)),
+            )
+        }
+        I16 => {
+            let w = _mm512_mask_i32gather_epi32::<2>(z, m, off, g.ptr as *const _);
+            (
+                _mm512_cvtepi32_ps(_mm512_srai_epi32::<16>(_mm512_slli_epi32::<16>(w))),
+                _mm512_cvtepi32_ps(_mm512_srai_epi32::<16>(w)),
+            )
+        }
+        _ => {
+            let p = g.ptr as *const f32;
+            (
+                gather_f32(m, off, p),
+                gather_f32(m, _mm512_add_epi32(off, g.dx), p),
+            )
+        }
+    }
+}
+
+#[target_feature(enable = "avx512f,avx2,fma")]
+#[inline]
+fn lerp(a: __m512, b: __m512, w: __m512) -> __m512 {
+    _mm512_fmadd_ps(_mm512_sub_ps(b, a), w, a)
+}
+
+/// Trilinear interpolation of the cells at `off` with weights `f`.
+#[target_feature(enable = "avx512f,avx2,fma")]
+#[inline]
+unsafe fn trilinear<const K: u8>(
+    g: &Geo,
+    v: &View,
+    m: __mmask16,
+    off: __m512i,
+    f: [__m512; 3],
+) -> __m512 {
+    if K != F32 && g.check {
+        let last = _mm512_add_epi32(off, g.dyz);
+        if _mm512_mask_cmpgt_epi32_mask(m, last, g.safe) != 0 {
+            return trilinear_cold(v, m, off, f);
+        }
+    }
+    let (a0, a1) = pair::<K>(g, m, off);
+    let (b0, b1) = pair::<K>(g, m, _mm512_add_epi32(off, g.dy));
+    let (c0, c1) = pair::<K>(g, m, _mm512_add_epi32(off, g.dz));
+    let (d0, d1) = pair::<K>(g, m, _mm512_add_epi32(off, g.dyz));
+    let c00 = lerp(a0, a1, f[0]);
+    let c10 = lerp(b0, b1, f[0]);
+    let c01 = lerp(c0, c1, f[0]);
+    let c11 = lerp(d0, d1, f[0]);
+    lerp(lerp(c00, c10, f[1]), lerp(c01, c11, f[1]), f[2])
+}
+
+/// Lane by lane, for the few cells at the very end of a linear array where a 32-bit pair
+/// read would pass the end.
+#[cold]
+#[target_feature(enable = "avx512f,avx2,fma")]
+unsafe fn trilinear_cold(v: &View, m: __mmask16, off: __m512i, f: [__m512; 3]) -> __m512 {
+    let mut o = [0i32; W];
+    let mut w = [[0f32; W]; 3];
+    _mm512_storeu_si512(o.as_mut_ptr() as *mut _, off);
+    for a in 0..3 {
+        _mm512_storeu_ps(w[a].as_mut_ptr(), f[a]);
+    }
+    let mut out = [0f32; W];
+    for l in 0..W {
+        if m & (1 << l) != 0 {
+            out[l] = scalar::corners_any(v, o[l] as usize, [w[0][l], w[1][l], w[2][l]]);
+        }
+    }
+    _mm512_loadu_ps(out.as_ptr())
+}
+
+/// Table lookup with linear interpolation: `(i, w)` from a clamped position.
+#[target_feature(enable = "avx512f,avx2,fma")]
+#[inline]
+fn table_pos(x: __m512, top: f32, imax: i32) -> (__m512i, __m512) {
+    let x = _mm512_min_ps(_mm512_max_ps(x, _mm512_setzero_ps()), _mm512_set1_ps(top));
+    let i = _mm512_min_epi32(_mm512_cvttps_epi32(x), _mm512_set1_epi32(imax));
+    let i = _mm512_max_epi32(i, _mm512_setzero_si512());
+    (i, _mm512_sub_ps(x, _mm512_cvtepi32_ps(i)))
+}
+
+#[target_feature(enable = "avx512f,avx2,fma")]
+#[inline]
+unsafe fn lookup(m: __mmask16, i: __m512i, w: __m512, t: *const f32) -> __m512 {
+    let a = gather_f32(m, i, t);
+    let b = gather_f32(m, _mm512_add_epi32(i, _mm512_set1_epi32(1)), t);
+    lerp(a, b, w)
+}
+
+/// Slots of the refining hash for cells `c`; lanes whose bit is set.
+#[target_feature(enable = "avx512f,avx2,fma")]
+#[inline]
+unsafe fn filter_keep(f: &Filter, m: __mmask16, c: [__m512i; 3]) -> __mmask16 {
+    let t = &f.tables.h;
+    let p = _mm512_set1_epi32(HASH_PRIME as i32);
+    let reduce = |s: __m512i| {
+        // s < 2P < 2^32: subtract P where s >= P (unsigned).
+        let ge = _mm512_cmpge_epu32_mask(s, p);
+        _mm512_mask_sub_epi32(s, ge, s, p)
+    };
+    let s = reduce(_mm512_add_epi32(
+        gather_u32(m, c[0], t[0].as_ptr()),
+        gather_u32(m, c[1], t[1].as_ptr()),
+    ));
+    let s = reduce(_mm512_add_epi32(s, gather_u32(m, c[2], t[2].as_ptr())));
+    let slot = _mm512_and_si512(s, _mm512_set1_epi32(f.tables.mask as i32));
+    let word = gather_u32(m, _mm512_srli_epi32::<5>(slot), f.words.as_ptr());
+    let bit = _mm512_srlv_epi32(word, _mm512_and_si512(slot, _mm512_set1_epi32(31)));
+    _mm512_mask_test_epi32_mask(m, bit, _mm512_set1_epi32(1))
+}
+
+/// `Lighting::shade` on the lanes of `m`.
+#[target_feature(enable = "avx512f,avx2,fma")]
+#[inline]
+#[allow(clippy::too_many_arguments)]
+unsafe fn shade<const K: u8>(
+    sh: &Shared,
+    g: &Geo,
+    v: &View,
+    m: __mmask16,
+    p: [__m512; 3],
+    c: [__m512i; 3],
+    f: [__m512; 3],
+    to_eye: [__m512; 3],
+    rgb: [__m512; 3],
+) -> [__m512; 3] {
+    let light = sh.light.as_ref().expect("shade only with lighting");
+    let one = _mm512_set1_ps(1.0);
+    let mut grad = [_mm512_setzero_ps(); 3];
+    for a in 0..3 {
+        let mut val = [_mm512_setzero_ps(); 2];
+        for (s, sign) in [1.0f32, -1.0].into_iter().enumerate() {
+            let (ca, fa) = cell(
+                _mm512_add_ps(p[a], _mm512_set1_ps(sign)),
+                g.top[a],
+                g.cmax[a],
+            );
+            let mut cc = c;
+            let mut ff = f;
+            cc[a] = ca;
+            ff[a] = fa;
+            val[s] = trilinear::<K>(g, v, m, offset(g, m, cc), ff);
+        }
+        grad[a] = _mm512_mul_ps(
+            _mm512_sub_ps(val[0], val[1]),
+            _mm512_set1_ps(sh.grad_scale[a]),
+        );
+    }
+    let len2 = _mm512_fmadd_ps(
+        grad[0],
+        grad[0],
+        _mm512_fmadd_ps(grad[1], grad[1], _mm512_mul_ps(grad[2], grad[2])),
+    );
+    let len = _mm512_sqrt_ps(len2);
+    let dot = _mm512_fmadd_ps(
+        grad[0],
+        to_eye[0],
+        _mm512_fmadd_ps(grad[1], to_eye[1], _mm512_mul_ps(grad[2], to_eye[2])),
+    );
+    let lit = _mm512_mask_cmp_ps_mask::<_CMP_GT_OQ>(m, len, _mm512_set1_ps(light.min_gradient));
+    let cos = _mm512_abs_ps(_mm512_maskz_div_ps(lit, dot, len));
+    let (pi, pw) = table_pos(
+        _mm512_mul_ps(cos, _mm512_set1_ps(light.pow_scale)),
+        light.pow_scale,
+        (light.pow.len() - 3) as i32,
+    );
+    let spec = lookup(lit, pi, pw, light.pow.as_ptr());
+    let diff = _mm512_mask_blend_ps(lit, one, cos);
+    let k = _mm512_fmadd_ps(
+        _mm512_set1_ps(light.diffuse),
+        diff,
+        _mm512_set1_ps(light.ambient),
+    );
+    let s = _mm512_mul_ps(_mm512_set1_ps(light.specular), spec);
+    rgb.map(|c| _mm512_fmadd_ps(c, k, s))
+}
+
+#[target_feature(enable = "avx512f,avx2,fma")]
+#[inline]
+fn shift_up<const IMM: i32>(x: __m512, fill: __m512) -> __m512 {
+    _mm512_castsi512_ps(_mm512_alignr_epi32::<IMM>(
+        _mm512_castps_si512(x),
+        _mm512_castps_si512(fill),
+    ))
+}
+
+#[target_feature(enable = "avx512f,avx2,fma")]
+#[inline]
+unsafe fn prefetch(
+    g: &Geo,
+    v: &View,
+    sh: &Shared,
+    ray: &RaySetup,
+    pb: [f32; 3],
+    base: u32,
+    j: u32,
+) {
+    let r = j.wrapping_sub(base) as f32;
+    let d = ray.d;
+    let (i, _) = scalar::axis(pb[0] + r * d[0], v.dims[0]);
+    let (jj, _) = scalar::axis(pb[1] + r * d[1], v.dims[1]);
+    let (k, _) = scalar::axis(pb[2] + r * d[2], v.dims[2]);
+    let _ = sh;
+    let size = match v.data {
+        VoxelRef::U8(_) => 1,
+        VoxelRef::U16(_) | VoxelRef::I16(_) => 2,
+        VoxelRef::F32(_) => 4,
+    };
+    let o = v.cell_offset(i, jj, k);
+    for extra in [0, v.delta[1], v.delta[2], v.delta[1] + v.delta[2]] {
+        // Prefetch never faults, but keep the address inside the allocation anyway.
+        let p = g.ptr.wrapping_add((o + extra) * size);
+        _mm_prefetch::<_MM_HINT_T0>(p as *const i8);
+    }
+}
+
+#[target_feature(enable = "avx512f,avx2,fma")]
+#[inline]
+unsafe fn run<const K: u8>(
+    sh: &Shared,
+    v: &View,
+    g: &Geo,
+    ray: &RaySetup,
+    ranges: &[Range<u32>],
+    filter: Option<&Filter>,
+) -> Raw {
+    let mut out = Raw::default();
+    let mut idx = [0u32; W];
+    let mut it = Indices::new(ranges, ray.span.count);
+    let zero = _mm512_setzero_ps();
+    let one = _mm512_set1_ps(1.0);
+    let d = ray.d.map(|x| _mm512_set1_ps(x));
+    let to_eye = ray.to_eye.map(|x| _mm512_set1_ps(x));
+    let mut trans = one;
+    let mut acc = [zero; 3];
+    let mut best = _mm512_set1_ps(f32::NEG_INFINITY);
+    let chan = [
+        sh.chan[0].as_ptr(),
+        sh.chan[1].as_ptr(),
+        sh.chan[2].as_ptr(),
+        sh.chan[3].as_ptr(),
+    ];
+    let lo = _mm512_set1_ps(sh.lo);
+    let scale = _mm512_set1_ps(sh.scale);
+    let dvr = sh.mode == Mode::Dvr;
+    loop {
+        let n = it.fill(&mut idx);
+        if n == 0 {
+            break;
+        }
+        let base = idx[0];
+        let mut m: __mmask16 = if n == W { 0xFFFF } else { (1u16 << n) - 1 };
+        let b = ray.point(sh, base);
+        let pb = [b[0] as f32, b[1] as f32, b[2] as f32];
+        if sh.prefetch {
+            if let Some(j) = it.peek(PREFETCH_AHEAD) {
+                prefetch(g, v, sh, ray, pb, base, j);
+            }
+        }
+        let rel = _mm512_cvtepi32_ps(_mm512_sub_epi32(
+            _mm512_loadu_si512(idx.as_ptr() as *const _),
+            _mm512_set1_epi32(base as i32),
+        ));
+        let p = [0, 1, 2].map(|a| _mm512_fmadd_ps(rel, d[a], _mm512_set1_ps(pb[a])));
+        let (cx, fx) = cell(p[0], g.top[0], g.cmax[0]);
+        let (cy, fy) = cell(p[1], g.top[1], g.cmax[1]);
+        let (cz, fz) = cell(p[2], g.top[2], g.cmax[2]);
+        let c = [cx, cy, cz];
+        let f = [fx, fy, fz];
+        if let Some(fl) = filter {
+            let keep = filter_keep(fl, m, c);
+            out.skipped += m.count_ones() - keep.count_ones();
+            m = keep;
+            if m == 0 {
+                continue;
+            }
+        }
+        out.evaluated += m.count_ones();
+        let value = trilinear::<K>(g, v, m, offset(g, m, c), f);
+        if !dvr {
+            best = _mm512_mask_max_ps(best, m, value, best);
+            continue;
+        }
+        let (ti, tw) = table_pos(
+            _mm512_mul_ps(_mm512_sub_ps(value, lo), scale),
+            (LUT_SIZE - 1) as f32,
+            (LUT_SIZE - 2) as i32,
+        );
+        let alpha = lookup(m, ti, tw, chan[3]);
+        let am = _mm512_mask_cmp_ps_mask::<_CMP_GT_OQ>(m, alpha, zero);
+        if am == 0 {
+            continue;
+        }
+        let mut rgb = [
+            lookup(am, ti, tw, chan[0]),
+            lookup(am, ti, tw, chan[1]),
+            lookup(am, ti, tw, chan[2]),
+        ];
+        if sh.light.is_some() {
+            rgb = shade::<K>(sh, g, v, am, p, c, f, to_eye, rgb);
+        }
+        let a = _mm512_maskz_mov_ps(am, alpha);
+        // Transmittance in front of each lane: exclusive prefix product of (1 - a).
+        let mut incl = _mm512_sub_ps(one, a);
+        incl = _mm512_mul_ps(incl, shift_up::<15>(incl, one));
+        incl = _mm512_mul_ps(incl, shift_up::<14>(incl, one));
+        incl = _mm512_mul_ps(incl, shift_up::<12>(incl, one));
+        incl = _mm512_mul_ps(incl, shift_up::<8>(incl, one));
+        let excl = shift_up::<15>(incl, one);
+        let wgt = _mm512_mul_ps(_mm512_mul_ps(excl, trans), a);
+        for ch in 0..3 {
+            acc[ch] = _mm512_mask3_fmadd_ps(wgt, rgb[ch], acc[ch], am);
+        }
+        trans = _mm512_mul_ps(trans, _mm512_permutexvar_ps(_mm512_set1_epi32(15), incl));
+        if let Some(tm) = sh.t_min {
+            if _mm512_cvtss_f32(trans) <= tm {
+                out.terminated = true;
+                break;
+            }
+        }
+    }
+    out.rgb = acc.map(|a| _mm512_reduce_add_ps(a));
+    out.transmittance = _mm512_cvtss_f32(trans);
+    out.max = _mm512_reduce_max_ps(best);
+    out
+}
