@@ -24,6 +24,8 @@ use crate::scene::{Mode, Scene};
 use crate::shading::MIN_GRADIENT;
 
 #[cfg(target_arch = "x86_64")]
+mod avx2;
+#[cfg(target_arch = "x86_64")]
 mod avx512;
 pub mod layout;
 mod scalar;
@@ -445,6 +447,11 @@ impl<'a> KernelContext<'a> {
             // SAFETY: the level was chosen only after the CPU reported these features.
             SimdLevel::Avx512 => unsafe {
                 avx512::render(&self.shared, &view, &setup, ranges, filter.as_ref())
+            },
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: as above.
+            SimdLevel::Avx2 => unsafe {
+                avx2::render(&self.shared, &view, &setup, ranges, filter.as_ref())
             },
             _ => scalar::render(&self.shared, &view, &setup, ranges, filter.as_ref()),
         };

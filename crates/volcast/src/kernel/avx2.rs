@@ -1,0 +1,498 @@
+//! The AVX2 path: 8 samples at once, the same algorithm as the AVX-512 path with
+//! vector masks instead of mask registers.
+
+use std::arch::x86_64::*;
+use std::ops::Range;
+
+use super::layout::{View, VoxelRef};
+use super::scalar;
+use super::{Filter, Indices, Raw, RaySetup, Shared};
+use crate::refine::HASH_PRIME;
+use crate::scene::Mode;
+use crate::transfer::LUT_SIZE;
+
+const W: usize = 8;
+/// Samples ahead of the current batch whose voxels are prefetched.
+const PREFETCH_AHEAD: u32 = 4 * W as u32;
+
+const U8: u8 = 0;
+const U16: u8 = 1;
+const I16: u8 = 2;
+const F32: u8 = 3;
+
+/// Lane masks are vectors: all ones where active.
+type Mask = __m256i;
+
+struct Geo {
+    top: [__m256; 3],
+    cmax: [__m256i; 3],
+    stride_y: __m256i,
+    stride_z: __m256i,
+    dx: __m256i,
+    dy: __m256i,
+    dz: __m256i,
+    dyz: __m256i,
+    tables: Option<[*const u32; 3]>,
+    safe: __m256i,
+    check: bool,
+    ptr: *const u8,
+}
+
+/// Renders one ray.
+///
+/// # Safety
+/// The CPU must support AVX2 and FMA.
+#[target_feature(enable = "avx2,fma")]
+pub(crate) unsafe fn render(
+    sh: &Shared,
+    v: &View,
+    ray: &RaySetup,
+    ranges: &[Range<u32>],
+    filter: Option<&Filter>,
+) -> Raw {
+    let (ptr, kind) = match v.data {
+        VoxelRef::U8(d) => (d.as_ptr(), U8),
+        VoxelRef::U16(d) => (d.as_ptr() as *const u8, U16),
+        VoxelRef::I16(d) => (d.as_ptr() as *const u8, I16),
+        VoxelRef::F32(d) => (d.as_ptr() as *const u8, F32),
+    };
+    let seti = |x: usize| _mm256_set1_epi32(x as i32);
+    let geo = Geo {
+        top: [0, 1, 2].map(|a| _mm256_set1_ps((v.dims[a] - 1) as f32)),
+        cmax: [0, 1, 2].map(|a| seti(v.dims[a].saturating_sub(2))),
+        stride_y: seti(v.dims[0]),
+        stride_z: seti(v.dims[0] * v.dims[1]),
+        dx: seti(v.delta[0]),
+        dy: seti(v.delta[1]),
+        dz: seti(v.delta[2]),
+        dyz: seti(v.delta[1] + v.delta[2]),
+        tables: v
+            .tables
+            .map(|t| [t[0].as_ptr(), t[1].as_ptr(), t[2].as_ptr()]),
+        safe: seti(v.pair_safe_max.min(i32::MAX as usize)),
+        check: v.pair_check,
+        ptr,
+    };
+    match kind {
+        U8 => run::<U8>(sh, v, &geo, ray, ranges, filter),
+        U16 => run::<U16>(sh, v, &geo, ray, ranges, filter),
+        I16 => run::<I16>(sh, v, &geo, ray, ranges, filter),
+        _ => run::<F32>(sh, v, &geo, ray, ranges, filter),
+    }
+}
+
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+fn bits(m: Mask) -> u32 {
+    _mm256_movemask_ps(_mm256_castsi256_ps(m)) as u32
+}
+
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+fn cell(x: __m256, top: __m256, cmax: __m256i) -> (__m256i, __m256) {
+    // max first: a NaN position becomes 0 (and stays inside the volume).
+    let xc = _mm256_min_ps(_mm256_max_ps(x, _mm256_setzero_ps()), top);
+    let i = _mm256_min_epi32(_mm256_cvttps_epi32(xc), cmax);
+    let i = _mm256_max_epi32(i, _mm256_setzero_si256());
+    (i, _mm256_sub_ps(xc, _mm256_cvtepi32_ps(i)))
+}
+
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+unsafe fn gather_u32(m: Mask, idx: __m256i, table: *const u32) -> __m256i {
+    _mm256_mask_i32gather_epi32::<4>(_mm256_setzero_si256(), table as *const _, idx, m)
+}
+
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+unsafe fn gather_f32(m: Mask, idx: __m256i, table: *const f32) -> __m256 {
+    _mm256_mask_i32gather_ps::<4>(
+        _mm256_setzero_ps(),
+        table as *const _,
+        idx,
+        _mm256_castsi256_ps(m),
+    )
+}
+
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+unsafe fn offset(g: &Geo, m: Mask, c: [__m256i; 3]) -> __m256i {
+    match g.tables {
+        Some(t) => _mm256_add_epi32(
+            _mm256_add_epi32(gather_u32(m, c[0], t[0]), gather_u32(m, c[1], t[1])),
+            gather_u32(m, c[2], t[2]),
+        ),
+        None => _mm256_add_epi32(
+            c[0],
+            _mm256_add_epi32(
+                _mm256_mullo_epi32(c[1], g.stride_y),
+                _mm256_mullo_epi32(c[2], g.stride_z),
+            ),
+        ),
+    }
+}
+
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+unsafe fn pair<const K: u8>(g: &Geo, m: Mask, off: __m256i) -> (__m256, __m256) {
+    let z = _mm256_setzero_si256();
+    match K {
+        U8 => {
+            let w = _mm256_mask_i32gather_epi32::<1>(z, g.ptr as *const _, off, m);
+            let ff = _mm256_set1_epi32(0xFF);
+            (
+                _mm256_cvtepi32_ps(_mm256_and_si256(w, ff)),
+                _mm256_cvtepi32_ps(_mm256_and_si256(_mm256_srli_epi32::<8>(w), ff)),
+            )
+        }
+        U16 => {
+            let w = _mm256_mask_i32gather_epi32::<2>(z, g.ptr as *const _, off, m);
+            (
+                _mm256_cvtepi32_ps(_mm256_and_si256(w, _mm256_set1_epi32(0xFFFF))),
+                _mm256_cvtepi32_ps(_mm256_srli_epi32::<16>(w)),
+            )
+        }
+        I16 => {
+            let w = _mm256_mask_i32gather_epi32::<2>(z, g.ptr as *const _, off, m);
+            (
+                _mm256_cvtepi32_ps(_mm256_srai_epi32::<16>(_mm256_slli_epi32::<16>(w))),
+                _mm256_cvtepi32_ps(_mm256_srai_epi32::<16>(w)),
+            )
+        }
+        _ => {
+            let p = g.ptr as *const f32;
+            (
+                gather_f32(m, off, p),
+                gather_f32(m, _mm256_add_epi32(off, g.dx), p),
+            )
+        }
+    }
+}
+
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+fn lerp(a: __m256, b: __m256, w: __m256) -> __m256 {
+    _mm256_fmadd_ps(_mm256_sub_ps(b, a), w, a)
+}
+
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+unsafe fn trilinear<const K: u8>(
+    g: &Geo,
+    v: &View,
+    m: Mask,
+    off: __m256i,
+    f: [__m256; 3],
+) -> __m256 {
+    if K != F32 && g.check {
+        let last = _mm256_add_epi32(off, g.dyz);
+        if bits(_mm256_and_si256(m, _mm256_cmpgt_epi32(last, g.safe))) != 0 {
+            return trilinear_cold(v, m, off, f);
+        }
+    }
+    let (a0, a1) = pair::<K>(g, m, off);
+    let (b0, b1) = pair::<K>(g, m, _mm256_add_epi32(off, g.dy));
+    let (c0, c1) = pair::<K>(g, m, _mm256_add_epi32(off, g.dz));
+    let (d0, d1) = pair::<K>(g, m, _mm256_add_epi32(off, g.dyz));
+    let c00 = lerp(a0, a1, f[0]);
+    let c10 = lerp(b0, b1, f[0]);
+    let c01 = lerp(c0, c1, f[0]);
+    let c11 = lerp(d0, d1, f[0]);
+    lerp(lerp(c00, c10, f[1]), lerp(c01, c11, f[1]), f[2])
+}
+
+#[cold]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn trilinear_cold(v: &View, m: Mask, off: __m256i, f: [__m256; 3]) -> __m256 {
+    let mut o = [0i32; W];
+    let mut w = [[0f32; W]; 3];
+    _mm256_storeu_si256(o.as_mut_ptr() as *mut _, off);
+    for a in 0..3 {
+        _mm256_storeu_ps(w[a].as_mut_ptr(), f[a]);
+    }
+    let active = bits(m);
+    let mut out = [0f32; W];
+    for l in 0..W {
+        if active & (1 << l) != 0 {
+            out[l] = scalar::corners_any(v, o[l] as usize, [w[0][l], w[1][l], w[2][l]]);
+        }
+    }
+    _mm256_loadu_ps(out.as_ptr())
+}
+
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+fn table_pos(x: __m256, top: f32, imax: i32) -> (__m256i, __m256) {
+    let x = _mm256_min_ps(_mm256_max_ps(x, _mm256_setzero_ps()), _mm256_set1_ps(top));
+    let i = _mm256_min_epi32(_mm256_cvttps_epi32(x), _mm256_set1_epi32(imax));
+    let i = _mm256_max_epi32(i, _mm256_setzero_si256());
+    (i, _mm256_sub_ps(x, _mm256_cvtepi32_ps(i)))
+}
+
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+unsafe fn lookup(m: Mask, i: __m256i, w: __m256, t: *const f32) -> __m256 {
+    let a = gather_f32(m, i, t);
+    let b = gather_f32(m, _mm256_add_epi32(i, _mm256_set1_epi32(1)), t);
+    lerp(a, b, w)
+}
+
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+unsafe fn filter_keep(f: &Filter, m: Mask, c: [__m256i; 3]) -> Mask {
+    let t = &f.tables.h;
+    let p = _mm256_set1_epi32(HASH_PRIME as i32);
+    let reduce = |s: __m256i| {
+        // s < 2P < 2^32: subtract P where s >= P (unsigned).
+        let ge = _mm256_cmpeq_epi32(_mm256_min_epu32(s, p), p);
+        _mm256_sub_epi32(s, _mm256_and_si256(ge, p))
+    };
+    let s = reduce(_mm256_add_epi32(
+        gather_u32(m, c[0], t[0].as_ptr()),
+        gather_u32(m, c[1], t[1].as_ptr()),
+    ));
+    let s = reduce(_mm256_add_epi32(s, gather_u32(m, c[2], t[2].as_ptr())));
+    let slot = _mm256_and_si256(s, _mm256_set1_epi32(f.tables.mask as i32));
+    let word = gather_u32(m, _mm256_srli_epi32::<5>(slot), f.words.as_ptr());
+    let bit = _mm256_srlv_epi32(word, _mm256_and_si256(slot, _mm256_set1_epi32(31)));
+    let one = _mm256_set1_epi32(1);
+    _mm256_and_si256(m, _mm256_cmpeq_epi32(_mm256_and_si256(bit, one), one))
+}
+
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+#[allow(clippy::too_many_arguments)]
+unsafe fn shade<const K: u8>(
+    sh: &Shared,
+    g: &Geo,
+    v: &View,
+    m: Mask,
+    p: [__m256; 3],
+    c: [__m256i; 3],
+    f: [__m256; 3],
+    to_eye: [__m256; 3],
+    rgb: [__m256; 3],
+) -> [__m256; 3] {
+    let light = sh.light.as_ref().expect("shade only with lighting");
+    let one = _mm256_set1_ps(1.0);
+    let mut grad = [_mm256_setzero_ps(); 3];
+    for a in 0..3 {
+        let mut val = [_mm256_setzero_ps(); 2];
+        for (s, sign) in [1.0f32, -1.0].into_iter().enumerate() {
+            let (ca, fa) = cell(
+                _mm256_add_ps(p[a], _mm256_set1_ps(sign)),
+                g.top[a],
+                g.cmax[a],
+            );
+            let mut cc = c;
+            let mut ff = f;
+            cc[a] = ca;
+            ff[a] = fa;
+            val[s] = trilinear::<K>(g, v, m, offset(g, m, cc), ff);
+        }
+        grad[a] = _mm256_mul_ps(
+            _mm256_sub_ps(val[0], val[1]),
+            _mm256_set1_ps(sh.grad_scale[a]),
+        );
+    }
+    let len2 = _mm256_fmadd_ps(
+        grad[0],
+        grad[0],
+        _mm256_fmadd_ps(grad[1], grad[1], _mm256_mul_ps(grad[2], grad[2])),
+    );
+    let len = _mm256_sqrt_ps(len2);
+    let dot = _mm256_fmadd_ps(
+        grad[0],
+        to_eye[0],
+        _mm256_fmadd_ps(grad[1], to_eye[1], _mm256_mul_ps(grad[2], to_eye[2])),
+    );
+    let lit = _mm256_and_si256(
+        m,
+        _mm256_castps_si256(_mm256_cmp_ps::<_CMP_GT_OQ>(
+            len,
+            _mm256_set1_ps(light.min_gradient),
+        )),
+    );
+    let litf = _mm256_castsi256_ps(lit);
+    let abs = _mm256_castsi256_ps(_mm256_set1_epi32(0x7FFF_FFFF));
+    let cos = _mm256_and_ps(_mm256_and_ps(_mm256_div_ps(dot, len), abs), litf);
+    let (pi, pw) = table_pos(
+        _mm256_mul_ps(cos, _mm256_set1_ps(light.pow_scale)),
+        light.pow_scale,
+        (light.pow.len() - 3) as i32,
+    );
+    let spec = lookup(lit, pi, pw, light.pow.as_ptr());
+    let diff = _mm256_blendv_ps(one, cos, litf);
+    let k = _mm256_fmadd_ps(
+        _mm256_set1_ps(light.diffuse),
+        diff,
+        _mm256_set1_ps(light.ambient),
+    );
+    let s = _mm256_mul_ps(_mm256_set1_ps(light.specular), spec);
+    rgb.map(|c| _mm256_fmadd_ps(c, k, s))
+}
+
+/// Lanes moved up by `k` (index vector `idx`), the lowest `k` filled with ones.
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+fn shift_up<const BLEND: i32>(x: __m256, idx: __m256i, one: __m256) -> __m256 {
+    _mm256_blend_ps::<BLEND>(_mm256_permutevar8x32_ps(x, idx), one)
+}
+
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+unsafe fn prefetch(g: &Geo, v: &View, ray: &RaySetup, pb: [f32; 3], base: u32, j: u32) {
+    let r = j.wrapping_sub(base) as f32;
+    let d = ray.d;
+    let (i, _) = scalar::axis(pb[0] + r * d[0], v.dims[0]);
+    let (jj, _) = scalar::axis(pb[1] + r * d[1], v.dims[1]);
+    let (k, _) = scalar::axis(pb[2] + r * d[2], v.dims[2]);
+    let size = match v.data {
+        VoxelRef::U8(_) => 1,
+        VoxelRef::U16(_) | VoxelRef::I16(_) => 2,
+        VoxelRef::F32(_) => 4,
+    };
+    let o = v.cell_offset(i, jj, k);
+    for extra in [0, v.delta[1], v.delta[2], v.delta[1] + v.delta[2]] {
+        let p = g.ptr.wrapping_add((o + extra) * size);
+        _mm_prefetch::<_MM_HINT_T0>(p as *const i8);
+    }
+}
+
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+fn hsum(x: __m256) -> f32 {
+    let s = _mm_add_ps(_mm256_castps256_ps128(x), _mm256_extractf128_ps::<1>(x));
+    let s = _mm_add_ps(s, _mm_movehl_ps(s, s));
+    let s = _mm_add_ss(s, _mm_shuffle_ps::<1>(s, s));
+    _mm_cvtss_f32(s)
+}
+
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+fn hmax(x: __m256) -> f32 {
+    let s = _mm_max_ps(_mm256_castps256_ps128(x), _mm256_extractf128_ps::<1>(x));
+    let s = _mm_max_ps(s, _mm_movehl_ps(s, s));
+    let s = _mm_max_ss(s, _mm_shuffle_ps::<1>(s, s));
+    _mm_cvtss_f32(s)
+}
+
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+unsafe fn run<const K: u8>(
+    sh: &Shared,
+    v: &View,
+    g: &Geo,
+    ray: &RaySetup,
+    ranges: &[Range<u32>],
+    filter: Option<&Filter>,
+) -> Raw {
+    let mut out = Raw::default();
+    let mut idx = [0u32; W];
+    let mut it = Indices::new(ranges, ray.span.count);
+    let zero = _mm256_setzero_ps();
+    let one = _mm256_set1_ps(1.0);
+    let iota = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+    let up1 = _mm256_setr_epi32(0, 0, 1, 2, 3, 4, 5, 6);
+    let up2 = _mm256_setr_epi32(0, 0, 0, 1, 2, 3, 4, 5);
+    let up4 = _mm256_setr_epi32(0, 0, 0, 0, 0, 1, 2, 3);
+    let d = ray.d.map(|x| _mm256_set1_ps(x));
+    let to_eye = ray.to_eye.map(|x| _mm256_set1_ps(x));
+    let mut trans = one;
+    let mut acc = [zero; 3];
+    let mut best = _mm256_set1_ps(f32::NEG_INFINITY);
+    let chan = [
+        sh.chan[0].as_ptr(),
+        sh.chan[1].as_ptr(),
+        sh.chan[2].as_ptr(),
+        sh.chan[3].as_ptr(),
+    ];
+    let lo = _mm256_set1_ps(sh.lo);
+    let scale = _mm256_set1_ps(sh.scale);
+    let dvr = sh.mode == Mode::Dvr;
+    loop {
+        let n = it.fill(&mut idx);
+        if n == 0 {
+            break;
+        }
+        let base = idx[0];
+        let mut m = _mm256_cmpgt_epi32(_mm256_set1_epi32(n as i32), iota);
+        let b = ray.point(sh, base);
+        let pb = [b[0] as f32, b[1] as f32, b[2] as f32];
+        if sh.prefetch {
+            if let Some(j) = it.peek(PREFETCH_AHEAD) {
+                prefetch(g, v, ray, pb, base, j);
+            }
+        }
+        let rel = _mm256_cvtepi32_ps(_mm256_sub_epi32(
+            _mm256_loadu_si256(idx.as_ptr() as *const _),
+            _mm256_set1_epi32(base as i32),
+        ));
+        let p = [0, 1, 2].map(|a| _mm256_fmadd_ps(rel, d[a], _mm256_set1_ps(pb[a])));
+        let (cx, fx) = cell(p[0], g.top[0], g.cmax[0]);
+        let (cy, fy) = cell(p[1], g.top[1], g.cmax[1]);
+        let (cz, fz) = cell(p[2], g.top[2], g.cmax[2]);
+        let c = [cx, cy, cz];
+        let f = [fx, fy, fz];
+        if let Some(fl) = filter {
+            let keep = filter_keep(fl, m, c);
+            let kept = bits(keep).count_ones();
+            out.skipped += n as u32 - kept;
+            m = keep;
+            if kept == 0 {
+                continue;
+            }
+            out.evaluated += kept;
+        } else {
+            out.evaluated += n as u32;
+        }
+        let value = trilinear::<K>(g, v, m, offset(g, m, c), f);
+        if !dvr {
+            best = _mm256_blendv_ps(best, _mm256_max_ps(value, best), _mm256_castsi256_ps(m));
+            continue;
+        }
+        let (ti, tw) = table_pos(
+            _mm256_mul_ps(_mm256_sub_ps(value, lo), scale),
+            (LUT_SIZE - 1) as f32,
+            (LUT_SIZE - 2) as i32,
+        );
+        let alpha = lookup(m, ti, tw, chan[3]);
+        let am = _mm256_and_si256(
+            m,
+            _mm256_castps_si256(_mm256_cmp_ps::<_CMP_GT_OQ>(alpha, zero)),
+        );
+        if bits(am) == 0 {
+            continue;
+        }
+        let mut rgb = [
+            lookup(am, ti, tw, chan[0]),
+            lookup(am, ti, tw, chan[1]),
+            lookup(am, ti, tw, chan[2]),
+        ];
+        if sh.light.is_some() {
+            rgb = shade::<K>(sh, g, v, am, p, c, f, to_eye, rgb);
+        }
+        let amf = _mm256_castsi256_ps(am);
+        let a = _mm256_and_ps(alpha, amf);
+        let mut incl = _mm256_sub_ps(one, a);
+        incl = _mm256_mul_ps(incl, shift_up::<0b0000_0001>(incl, up1, one));
+        incl = _mm256_mul_ps(incl, shift_up::<0b0000_0011>(incl, up2, one));
+        incl = _mm256_mul_ps(incl, shift_up::<0b0000_1111>(incl, up4, one));
+        let excl = shift_up::<0b0000_0001>(incl, up1, one);
+        let wgt = _mm256_mul_ps(_mm256_mul_ps(excl, trans), a);
+        for ch in 0..3 {
+            acc[ch] = _mm256_fmadd_ps(wgt, _mm256_and_ps(rgb[ch], amf), acc[ch]);
+        }
+        trans = _mm256_mul_ps(trans, _mm256_permutevar8x32_ps(incl, _mm256_set1_epi32(7)));
+        if let Some(tm) = sh.t_min {
+            if _mm256_cvtss_f32(trans) <= tm {
+                out.terminated = true;
+                break;
+            }
+        }
+    }
+    out.rgb = [hsum(acc[0]), hsum(acc[1]), hsum(acc[2])];
+    out.transmittance = _mm256_cvtss_f32(trans);
+    out.max = hmax(best);
+    out
+}
