@@ -3,6 +3,7 @@
 //! No file formats, no command line, no printing: those live in `volcast-io` and
 //! `volcast-cli`. One entry point renders: [`Renderer::render`].
 
+pub mod approx;
 pub mod camera;
 pub mod classify;
 pub mod composite;
@@ -14,14 +15,18 @@ pub mod kernel;
 pub mod math;
 pub mod metrics;
 pub mod options;
+pub mod octree;
 pub mod phantom;
 pub mod presets;
+pub mod producer;
 pub mod ray;
 pub mod refine;
 pub mod render;
 pub mod scene;
+pub mod segments;
 pub mod shading;
 pub mod stats;
+pub mod tiles;
 pub mod transfer;
 pub mod volume;
 

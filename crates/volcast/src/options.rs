@@ -48,6 +48,33 @@ pub enum Pipeline {
     Fused,
 }
 
+/// How the approximation (k > 1) finds a subtile's non-empty leaves.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Approximation {
+    /// Every occupied leaf meeting the frustum of the subtile's pixel rays: never misses
+    /// a leaf, whatever the camera (the default).
+    Frustum,
+    /// The paper's literal scheme: leaves crossed by the 4 corner rays, each projected
+    /// onto its ray, united. Can miss leaves (see docs/engine.md); kept for benchmarks.
+    Corners,
+}
+
+impl Approximation {
+    pub fn parse(s: &str) -> Option<Approximation> {
+        match s.to_ascii_lowercase().as_str() {
+            "frustum" | "conservative" => Some(Approximation::Frustum),
+            "corners" | "literal" | "paper" => Some(Approximation::Corners),
+            _ => None,
+        }
+    }
+    pub fn name(self) -> &'static str {
+        match self {
+            Approximation::Frustum => "frustum",
+            Approximation::Corners => "corners",
+        }
+    }
+}
+
 /// Which SIMD code path the fast engines use.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum SimdChoice {
@@ -89,6 +116,11 @@ pub struct RenderOptions {
     pub producers: usize,
     pub simd: SimdChoice,
     pub emptiness: Emptiness,
+    /// How approximated subtiles find their leaves.
+    pub approximation: Approximation,
+    /// Check the paper's Proposition 1 every frame and lower k (down to per-ray
+    /// traversal) when the camera breaks it. The frustum scheme is exact either way.
+    pub enforce_prop1: bool,
 }
 
 impl Default for RenderOptions {
@@ -111,6 +143,8 @@ impl Default for RenderOptions {
             producers: 1,
             simd: SimdChoice::Auto,
             emptiness: Emptiness::Opacity,
+            approximation: Approximation::Frustum,
+            enforce_prop1: true,
         }
     }
 }

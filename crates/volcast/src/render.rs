@@ -1,24 +1,56 @@
 //! The one public entry point: [`Renderer::render`].
 
-use std::sync::Arc;
+use std::sync::{Arc, Weak};
+use std::time::Instant;
 
 use crate::camera::Camera;
+use crate::classify::ClassificationTable;
 use crate::engine;
 use crate::frame::Frame;
-use crate::options::{EngineKind, RenderOptions};
-use crate::scene::Scene;
+use crate::kernel::KernelContext;
+use crate::octree::{MinMaxOctree, Occupancy};
+use crate::options::{Emptiness, EngineKind, RenderOptions};
+use crate::scene::{Mode, Scene};
 use crate::stats::Stats;
+use crate::transfer::TransferFunction;
+use crate::volume::Volume;
 use crate::VolcastError;
 
 /// Callback after each finished unit of work: (done, total).
 pub type ProgressFn = Arc<dyn Fn(u64, u64) + Send + Sync>;
 
-/// Renders scenes; keeps thread pools (and, for the fast engines, acceleration
-/// structures) between calls so a new view of the same volume costs only the frame.
+/// The octree of one volume at one leaf size. Holding a `Weak` keeps the allocation's
+/// address from being reused, so pointer equality identifies the volume.
+struct TreeCache {
+    volume: Weak<Volume>,
+    tree: Arc<MinMaxOctree>,
+}
+
+/// What a classification depends on.
+#[derive(PartialEq)]
+struct ClassKey {
+    tf: TransferFunction,
+    range: (f64, f64),
+    step_voxels: f64,
+    mode: Mode,
+    emptiness: Emptiness,
+}
+
+struct OccCache {
+    tree: Weak<MinMaxOctree>,
+    key: ClassKey,
+    occ: Arc<Occupancy>,
+}
+
+/// Renders scenes; keeps thread pools and acceleration structures (octree, its
+/// classification, the kernel's volume layout) between calls, so a new view of the same
+/// volume costs only the frame and a new transfer function only a re-classification.
 #[derive(Default)]
 pub struct Renderer {
     pool: Option<(usize, rayon::ThreadPool)>,
     progress: Option<ProgressFn>,
+    trees: Vec<(usize, TreeCache)>,
+    occ: Option<OccCache>,
 }
 
 impl Renderer {
@@ -41,10 +73,78 @@ impl Renderer {
             let pool = rayon::ThreadPoolBuilder::new()
                 .num_threads(n)
                 .build()
-                .map_err(|e| VolcastError::InvalidOption(format!("cannot start {n} threads: {e}")))?;
+                .map_err(|e| {
+                    VolcastError::InvalidOption(format!("cannot start {n} threads: {e}"))
+                })?;
             self.pool = Some((n, pool));
         }
         Ok(&self.pool.as_ref().expect("just set").1)
+    }
+
+    /// The min–max octree of the scene's volume at `leaf_size` (built on first use).
+    pub fn octree(
+        &mut self,
+        volume: &Arc<Volume>,
+        leaf_size: usize,
+    ) -> Result<Arc<MinMaxOctree>, VolcastError> {
+        self.trees.retain(|(_, c)| c.volume.strong_count() > 0);
+        let w = Arc::downgrade(volume);
+        if let Some((_, c)) = self
+            .trees
+            .iter()
+            .find(|(l, c)| *l == leaf_size && Weak::ptr_eq(&c.volume, &w))
+        {
+            return Ok(c.tree.clone());
+        }
+        let tree = Arc::new(MinMaxOctree::build(volume, leaf_size)?);
+        // Keep a few: switching leaf sizes in a benchmark should not rebuild each time.
+        if self.trees.len() >= 4 {
+            self.trees.remove(0);
+        }
+        self.trees.push((
+            leaf_size,
+            TreeCache {
+                volume: w,
+                tree: tree.clone(),
+            },
+        ));
+        Ok(tree)
+    }
+
+    /// The octree classified for this scene (re-classified only when the transfer
+    /// function, step, mode or emptiness rule changes).
+    pub fn occupancy(
+        &mut self,
+        scene: &Scene,
+        options: &RenderOptions,
+    ) -> Result<Arc<Occupancy>, VolcastError> {
+        let tree = self.octree(&scene.volume, options.leaf_size)?;
+        let key = ClassKey {
+            tf: scene.tf.clone(),
+            range: scene.volume.value_range(),
+            step_voxels: scene.step_voxels,
+            mode: scene.mode,
+            emptiness: options.emptiness,
+        };
+        let wt = Arc::downgrade(&tree);
+        if let Some(c) = &self.occ {
+            if Weak::ptr_eq(&c.tree, &wt) && c.key == key {
+                return Ok(c.occ.clone());
+            }
+        }
+        let table = ClassificationTable::new(&scene.tf, key.range, scene.step_voxels);
+        let occ = Arc::new(Occupancy::classify(
+            &tree,
+            &table,
+            scene.mode,
+            options.emptiness,
+        ));
+        self.occ = Some(OccCache {
+            tree: wt,
+            key,
+            occ: occ.clone(),
+        });
+        Ok(occ)
     }
 
     pub fn render(
@@ -56,15 +156,29 @@ impl Renderer {
         scene.validate()?;
         options.validate()?;
         let progress = self.progress.clone();
-        let pool = self.pool(options.threads)?;
-        match options.engine {
-            EngineKind::Reference => Ok(pool.install(|| {
+        if options.engine == EngineKind::Reference {
+            let pool = self.pool(options.threads)?;
+            return Ok(pool.install(|| {
                 engine::reference::render(scene, camera, progress.as_deref().map(|p| p as _))
-            })),
-            other => Err(VolcastError::InvalidOption(format!(
-                "engine '{}' is not built yet; use --engine reference",
-                other.name()
-            ))),
+            }));
         }
+        let setup = Instant::now();
+        let occ = self.occupancy(scene, options)?;
+        let setup_ms = setup.elapsed().as_secs_f64() * 1e3;
+        let kernel = KernelContext::new(scene, options);
+        let (frame, mut stats) = match options.engine {
+            EngineKind::Conventional => {
+                let pool = self.pool(options.threads)?;
+                pool.install(|| {
+                    engine::conventional::render(scene, camera, options, &occ, &kernel)
+                })?
+            }
+            _ => engine::streaming::render(scene, camera, options, &occ, &kernel)?,
+        };
+        stats.setup_ms = setup_ms;
+        if let Some(p) = progress {
+            p(1, 1);
+        }
+        Ok((frame, stats))
     }
 }

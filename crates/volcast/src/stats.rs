@@ -29,6 +29,20 @@ pub struct Stats {
     pub proposition1_fallbacks: u64,
     /// The approximation interval actually used.
     pub k_used: u32,
+    /// Subtile frusta traversed (the conservative approximation).
+    pub frusta_traversed: u64,
+    /// "per-ray", "frustum" or "corners".
+    pub approximation: String,
+    /// "fused", "split (P producer(s))" or "inline".
+    pub pipeline: String,
+    pub leaf_size: usize,
+    /// Leaves that may hold a visible sample under this frame's classification.
+    pub occupied_leaves: u64,
+    pub leaves: u64,
+    /// A leaf's projected side in pixels on the image plane (Proposition 1's input).
+    pub leaf_pixels: f64,
+    /// Time spent (re)building the octree or re-classifying it this frame.
+    pub setup_ms: f64,
 }
 
 /// Standard deviation of `values` as a percentage of their mean (0 when empty).

@@ -1,4 +1,8 @@
 //! The rendering engines. All share the sample grid of [`crate::ray`] and the table of
 //! [`crate::classify`]; they differ in how much work they skip and how they schedule it.
 
+pub mod audit;
+pub mod conventional;
+pub mod plan;
 pub mod reference;
+pub mod streaming;

@@ -1,0 +1,307 @@
+//! One frame of the fast engines: the tiles, the approximation interval that holds for
+//! this camera, and the two halves of the work on a tile — producing its rays' sample
+//! ranges ([`FramePlan::produce`]) and rendering them with the kernel ([`consume`]).
+
+use crate::approx::{choose_k, KChoice};
+use crate::camera::Camera;
+use crate::kernel::{KernelContext, LeafFilter};
+use crate::octree::Occupancy;
+use crate::options::{Approximation, RenderOptions};
+use crate::producer::{Frustum, Geometry};
+use crate::ray::sample_span;
+use crate::refine::{BitTable, LeafHash};
+use crate::scene::Scene;
+use crate::segments::{merge_intervals, push_range, RayWork, TileWork, NO_TABLE};
+use crate::tiles::{tiles_in_z_order, Tile};
+use crate::VolcastError;
+
+/// Frustum corners sit this far (in pixels) outside the subtile's outermost pixel
+/// centres, so rounding cannot put a pixel ray outside its frustum.
+const FRUSTUM_MARGIN_PX: f64 = 0.01;
+
+pub struct FramePlan<'a> {
+    pub geo: Geometry<'a>,
+    pub tiles: Vec<Tile>,
+    pub k: KChoice,
+    pub scheme: Approximation,
+    /// The refining hash, when refining applies (k > 1 and `options.refine`).
+    pub hash: Option<LeafHash>,
+    pub leaf_size: usize,
+}
+
+/// Reusable buffers of one producer.
+#[derive(Default)]
+pub struct Scratch {
+    intervals: Vec<(f64, f64)>,
+    corners: Vec<Vec<(f64, f64)>>,
+    corner_tables: Vec<BitTable>,
+    corner_hit: Vec<bool>,
+}
+
+impl<'a> FramePlan<'a> {
+    /// Checks the options against the image and picks k for this camera.
+    pub fn new(
+        scene: &'a Scene,
+        camera: &'a Camera,
+        options: &RenderOptions,
+        occ: &'a Occupancy,
+        approximate: bool,
+    ) -> Result<FramePlan<'a>, VolcastError> {
+        options.validate()?;
+        let tiles = tiles_in_z_order(camera.width(), camera.height(), options.tile_size)?;
+        let volume = &*scene.volume;
+        let requested = if approximate { options.k } else { 1 };
+        let mut k = if options.enforce_prop1 || options.approximation == Approximation::Corners {
+            choose_k(volume, camera, occ.leaf_size, requested)
+        } else {
+            let mut c = choose_k(volume, camera, occ.leaf_size, requested);
+            c.k = requested;
+            c.fallback = false;
+            c
+        };
+        if k.k > 1 && k.k > options.tile_size {
+            // A subtile never crosses a tile; a larger k is a tile-sized subtile.
+            k.k = options.tile_size;
+        }
+        let hash = (k.k > 1 && options.refine)
+            .then(|| LeafHash::new(options.hash_seed, options.hash_bits));
+        Ok(FramePlan {
+            geo: Geometry::new(volume, occ, camera, scene.step()),
+            tiles,
+            k,
+            scheme: options.approximation,
+            hash,
+            leaf_size: occ.leaf_size,
+        })
+    }
+
+    /// Produces the sample ranges of every pixel ray of tile `index` into `work`.
+    pub fn produce(&self, index: usize, work: &mut TileWork, scratch: &mut Scratch) {
+        let tile = self.tiles[index];
+        work.index = index;
+        work.tile = Some(tile);
+        work.rays.clear();
+        work.ranges.clear();
+        work.rays_traversed = 0;
+        work.frusta = 0;
+        work.segments = 0;
+        let g = &self.geo;
+        let dt = g.dt;
+        for py in tile.y0..tile.y0 + tile.h {
+            for px in tile.x0..tile.x0 + tile.w {
+                let ray = g.ray_at(px as f64 + 0.5, py as f64 + 0.5);
+                let span = sample_span(g.volume, &ray, dt);
+                work.rays.push(RayWork {
+                    ray,
+                    span,
+                    first: 0,
+                    len: 0,
+                    table: NO_TABLE,
+                });
+            }
+        }
+        let k = self.k.k;
+        if k <= 1 || g.occ.is_empty() {
+            self.per_ray(work);
+            return;
+        }
+        let sx = tile.w.div_ceil(k);
+        let sy = tile.h.div_ceil(k);
+        let subtiles = (sx * sy) as usize;
+        if let Some(h) = &self.hash {
+            work.tables.truncate(subtiles);
+            for t in work.tables.iter_mut() {
+                t.clear();
+            }
+            while work.tables.len() < subtiles {
+                work.tables.push(BitTable::new(h.bits));
+            }
+        }
+        if self.scheme == Approximation::Corners {
+            self.corner_rays(work, scratch, sx, sy);
+        }
+        for b in 0..sy {
+            for a in 0..sx {
+                let (x0, y0) = (tile.x0 + a * k, tile.y0 + b * k);
+                let (x1, y1) = (
+                    (x0 + k).min(tile.x0 + tile.w),
+                    (y0 + k).min(tile.y0 + tile.h),
+                );
+                let sub = (a + b * sx) as usize;
+                let offset_ortho = match self.scheme {
+                    Approximation::Frustum => self.frustum(work, scratch, sub, [x0, y0, x1, y1]),
+                    Approximation::Corners => {
+                        scratch.intervals.clear();
+                        let cw = (sx + 1) as usize;
+                        let c = [a as usize, a as usize + 1];
+                        let r = [b as usize, b as usize + 1];
+                        for &cy in &r {
+                            for &cx in &c {
+                                let i = cx + cw * cy;
+                                scratch.intervals.extend_from_slice(&scratch.corners[i]);
+                                if let (Some(_), true) = (&self.hash, scratch.corner_hit[i]) {
+                                    work.tables[sub].union_with(&scratch.corner_tables[i]);
+                                }
+                            }
+                        }
+                        merge_intervals(&mut scratch.intervals);
+                        None
+                    }
+                };
+                for py in y0..y1 {
+                    for px in x0..x1 {
+                        let ri = ((py - tile.y0) * tile.w + (px - tile.x0)) as usize;
+                        let rw = &mut work.rays[ri];
+                        let Some(span) = rw.span else { continue };
+                        let off = match &offset_ortho {
+                            Some(f) => f.offset(&rw.ray),
+                            None => 0.0,
+                        };
+                        let first = work.ranges.len();
+                        for &(a, b) in &scratch.intervals {
+                            push_range(&mut work.ranges, first, &span, dt, a - off, b - off);
+                        }
+                        rw.first = first as u32;
+                        rw.len = (work.ranges.len() - first) as u32;
+                        work.segments += rw.len as u64;
+                        if self.hash.is_some() && rw.len > 0 {
+                            rw.table = sub as u32;
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// Exact: each pixel ray traverses the octree.
+    fn per_ray(&self, work: &mut TileWork) {
+        let g = &self.geo;
+        for rw in work.rays.iter_mut() {
+            let Some(span) = rw.span else { continue };
+            let first = work.ranges.len();
+            work.rays_traversed += 1;
+            let ranges = &mut work.ranges;
+            g.traverse(&rw.ray, span.t_entry, span.t_exit, &mut |_, a, b| {
+                push_range(ranges, first, &span, g.dt, a, b);
+            });
+            rw.first = first as u32;
+            rw.len = (work.ranges.len() - first) as u32;
+            work.segments += rw.len as u64;
+        }
+    }
+
+    /// Conservative approximation: the subtile's frustum against the octree. Fills
+    /// `scratch.intervals` with merged depth intervals; returns the frustum (whose
+    /// offset turns a depth into `t` on each ray).
+    fn frustum(
+        &self,
+        work: &mut TileWork,
+        scratch: &mut Scratch,
+        sub: usize,
+        r: [u32; 4],
+    ) -> Option<Frustum> {
+        let g = &self.geo;
+        let m = FRUSTUM_MARGIN_PX;
+        let (xa, ya) = (r[0] as f64 + 0.5 - m, r[1] as f64 + 0.5 - m);
+        let (xb, yb) = (r[2] as f64 - 0.5 + m, r[3] as f64 - 0.5 + m);
+        let f = Frustum::new(
+            [
+                g.ray_at(xa, ya),
+                g.ray_at(xb, ya),
+                g.ray_at(xb, yb),
+                g.ray_at(xa, yb),
+            ],
+            g.orthographic,
+        );
+        work.frusta += 1;
+        scratch.intervals.clear();
+        let intervals = &mut scratch.intervals;
+        let mut table = self.hash.as_ref().map(|_| &mut work.tables[sub]);
+        g.frustum_cells(&f, &mut |cell, lo, hi| {
+            intervals.push(f.depth(lo, hi));
+            if let (Some(h), Some(t)) = (&self.hash, table.as_deref_mut()) {
+                g.mark(h, t, cell);
+            }
+        });
+        merge_intervals(intervals);
+        Some(f)
+    }
+
+    /// The paper's corner rays of a tile: every k-th ray from the tile's corner.
+    fn corner_rays(&self, work: &mut TileWork, scratch: &mut Scratch, sx: u32, sy: u32) {
+        let tile = work.tile.expect("set");
+        let g = &self.geo;
+        let k = self.k.k;
+        let n = ((sx + 1) * (sy + 1)) as usize;
+        scratch.corners.resize_with(n, Vec::new);
+        scratch.corner_hit.resize(n, false);
+        if let Some(h) = &self.hash {
+            scratch
+                .corner_tables
+                .resize_with(n, || BitTable::new(h.bits));
+        }
+        for cy in 0..=sy {
+            for cx in 0..=sx {
+                let i = (cx + (sx + 1) * cy) as usize;
+                let x = (tile.x0 + cx * k) as f64 + 0.5;
+                let y = (tile.y0 + cy * k) as f64 + 0.5;
+                let ray = g.ray_at(x, y);
+                scratch.corners[i].clear();
+                let table = match &self.hash {
+                    Some(_) => {
+                        scratch.corner_tables[i].clear();
+                        Some(&mut scratch.corner_tables[i])
+                    }
+                    None => None,
+                };
+                scratch.corner_hit[i] =
+                    g.corner_ray(&ray, self.hash.as_ref(), &mut scratch.corners[i], table);
+                work.rays_traversed += 1;
+            }
+        }
+    }
+
+    /// The refining filter of a ray, if any.
+    #[inline]
+    pub fn filter<'w>(&'w self, work: &'w TileWork, r: &RayWork) -> Option<LeafFilter<'w>> {
+        match (&self.hash, r.table) {
+            (Some(hash), t) if t != NO_TABLE => Some(LeafFilter {
+                hash,
+                bits: &work.tables[t as usize],
+                leaf_size: self.leaf_size,
+            }),
+            _ => None,
+        }
+    }
+}
+
+/// Counters of one consumer.
+#[derive(Debug, Default, Clone, Copy)]
+pub struct Counters {
+    pub samples_evaluated: u64,
+    pub samples_skipped: u64,
+    pub rays_terminated_early: u64,
+}
+
+/// Renders a produced tile: premultiplied RGBA, row-major over the tile.
+pub fn consume(
+    plan: &FramePlan,
+    kernel: &KernelContext,
+    work: &TileWork,
+    out: &mut Vec<[f32; 4]>,
+    c: &mut Counters,
+) {
+    out.clear();
+    for r in &work.rays {
+        let (Some(span), true) = (r.span, r.len > 0) else {
+            out.push([0.0; 4]);
+            continue;
+        };
+        let filter = plan.filter(work, r);
+        let res = kernel.render_ray(&r.ray, &span, work.ranges_of(r), filter.as_ref());
+        c.samples_evaluated += res.samples_evaluated as u64;
+        c.samples_skipped += res.samples_skipped as u64;
+        c.rays_terminated_early += res.terminated_early as u64;
+        out.push(res.rgba);
+    }
+}

@@ -1,0 +1,263 @@
+//! The streaming engine (the paper's model): producers traverse the octree and emit each
+//! tile's sample ranges; consumers render them with the kernel.
+//!
+//! - [`Pipeline::Split`]: `producers` producer threads feed `threads` consumer threads
+//!   through bounded queues of depth [`QUEUE_DEPTH`] (the paper's 4-entry mailbox), one
+//!   queue per consumer with static assignment, one shared queue with dynamic.
+//! - [`Pipeline::Fused`]: each of `threads` workers produces and renders its own tiles.
+//!
+//! Either way tiles go in Z order, statically (tile `i` to worker `i mod n`) or from a
+//! shared counter.
+
+use std::sync::mpsc::{sync_channel, Receiver, SyncSender};
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+
+use crate::camera::Camera;
+use crate::engine::plan::{consume, Counters, FramePlan, Scratch};
+use crate::frame::Frame;
+use crate::kernel::KernelContext;
+use crate::octree::Occupancy;
+use crate::options::{Assignment, Pipeline, RenderOptions};
+use crate::scene::Scene;
+use crate::segments::TileWork;
+use crate::stats::{stddev_percent, Stats};
+use crate::tiles::TileQueue;
+use crate::VolcastError;
+
+/// Entries of each consumer's queue: the Cell's SPE mailbox holds 4.
+pub const QUEUE_DEPTH: usize = 4;
+
+/// What a worker hands back: rendered tiles and its accounting.
+#[derive(Default)]
+struct WorkerOut {
+    tiles: Vec<(usize, Vec<[f32; 4]>)>,
+    produce: Duration,
+    consume: Duration,
+    wait: Duration,
+    counters: Counters,
+    rays_traversed: u64,
+    frusta: u64,
+    segments: u64,
+}
+
+fn ms(d: Duration) -> f64 {
+    d.as_secs_f64() * 1e3
+}
+
+/// Renders one frame with the streaming engine.
+pub fn render(
+    scene: &Scene,
+    camera: &Camera,
+    options: &RenderOptions,
+    occ: &Occupancy,
+    kernel: &KernelContext,
+) -> Result<(Frame, Stats), VolcastError> {
+    let start = Instant::now();
+    let plan = FramePlan::new(scene, camera, options, occ, true)?;
+    let workers = options.threads.unwrap_or_else(default_threads);
+    let (outs, producer_busy) = match options.pipeline {
+        Pipeline::Fused => (
+            fused(&plan, kernel, options.assignment, workers),
+            Vec::new(),
+        ),
+        Pipeline::Split => split(
+            &plan,
+            kernel,
+            options.assignment,
+            options.producers,
+            workers,
+        ),
+    };
+    let mut frame = Frame::new(camera.width(), camera.height());
+    let mut stats = Stats {
+        engine: "streaming".into(),
+        simd: kernel.simd_name().into(),
+        threads: workers,
+        width: camera.width(),
+        height: camera.height(),
+        k_used: plan.k.k,
+        proposition1_fallbacks: plan.k.fallback as u64,
+        ..Stats::default()
+    };
+    for o in &outs {
+        for (idx, px) in &o.tiles {
+            blit(&mut frame, &plan, *idx, px);
+        }
+        stats.consumer_busy_ms.push(ms(o.consume));
+        stats.consumer_wait_ms.push(ms(o.wait));
+        stats.rays_traversed += o.rays_traversed;
+        stats.frusta_traversed += o.frusta;
+        stats.segments += o.segments;
+        stats.samples_evaluated += o.counters.samples_evaluated;
+        stats.samples_skipped_by_hash += o.counters.samples_skipped;
+        stats.rays_terminated_early += o.counters.rays_terminated_early;
+    }
+    stats.producer_busy_ms = match options.pipeline {
+        Pipeline::Fused => outs.iter().map(|o| ms(o.produce)).collect(),
+        Pipeline::Split => producer_busy.into_iter().map(ms).collect(),
+    };
+    stats.load_balance_stddev_pct = match options.pipeline {
+        Pipeline::Fused => stddev_percent(
+            &outs
+                .iter()
+                .map(|o| ms(o.produce + o.consume))
+                .collect::<Vec<_>>(),
+        ),
+        Pipeline::Split => stddev_percent(&stats.consumer_busy_ms),
+    };
+    fill_plan_stats(&mut stats, &plan, options);
+    stats.frame_ms = ms(start.elapsed());
+    Ok((frame, stats))
+}
+
+/// The plan's settings in the stats.
+pub(crate) fn fill_plan_stats(stats: &mut Stats, plan: &FramePlan, options: &RenderOptions) {
+    stats.approximation = if plan.k.k > 1 {
+        plan.scheme.name().into()
+    } else {
+        "per-ray".into()
+    };
+    stats.pipeline = match options.pipeline {
+        Pipeline::Fused => "fused".into(),
+        Pipeline::Split => format!("split ({} producer(s))", options.producers),
+    };
+    stats.leaf_size = plan.leaf_size;
+    stats.occupied_leaves = plan.geo.occ.occupied_leaves as u64;
+    stats.leaves = plan.geo.occ.leaf.len() as u64;
+    stats.leaf_pixels = plan.k.leaf_pixels;
+}
+
+pub(crate) fn default_threads() -> usize {
+    std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1)
+}
+
+pub(crate) fn blit(frame: &mut Frame, plan: &FramePlan, idx: usize, px: &[[f32; 4]]) {
+    let t = plan.tiles[idx];
+    for (i, rgba) in px.iter().enumerate() {
+        let i = i as u32;
+        frame.set(t.x0 + i % t.w, t.y0 + i / t.w, *rgba);
+    }
+}
+
+fn fused(
+    plan: &FramePlan,
+    kernel: &KernelContext,
+    assignment: Assignment,
+    workers: usize,
+) -> Vec<WorkerOut> {
+    let queue = TileQueue::new(assignment, plan.tiles.len(), workers);
+    let run = |w: usize| {
+        let mut out = WorkerOut::default();
+        let mut work = TileWork::default();
+        let mut scratch = Scratch::default();
+        for idx in queue.for_worker(w) {
+            let t0 = Instant::now();
+            plan.produce(idx, &mut work, &mut scratch);
+            let t1 = Instant::now();
+            let mut px = Vec::with_capacity(work.rays.len());
+            consume(plan, kernel, &work, &mut px, &mut out.counters);
+            out.consume += t1.elapsed();
+            out.produce += t1 - t0;
+            out.rays_traversed += work.rays_traversed;
+            out.frusta += work.frusta;
+            out.segments += work.segments;
+            out.tiles.push((idx, px));
+        }
+        out
+    };
+    if workers == 1 {
+        return vec![run(0)];
+    }
+    std::thread::scope(|s| {
+        let handles: Vec<_> = (0..workers).map(|w| s.spawn(move || run(w))).collect();
+        handles
+            .into_iter()
+            .map(|h| h.join().expect("render worker panicked"))
+            .collect()
+    })
+}
+
+fn split(
+    plan: &FramePlan,
+    kernel: &KernelContext,
+    assignment: Assignment,
+    producers: usize,
+    consumers: usize,
+) -> (Vec<WorkerOut>, Vec<Duration>) {
+    let n_tiles = plan.tiles.len();
+    // Static: producer p makes tiles p, p + P, ...; tile i goes to consumer i mod C.
+    // Dynamic: producers take the next tile from a counter into one shared queue.
+    let queue = TileQueue::new(assignment, n_tiles, producers);
+    let (senders, receivers): (Vec<SyncSender<TileWork>>, Vec<Receiver<TileWork>>) =
+        match assignment {
+            Assignment::StaticZOrder => (0..consumers).map(|_| sync_channel(QUEUE_DEPTH)).unzip(),
+            Assignment::Dynamic => {
+                let (s, r) = sync_channel(QUEUE_DEPTH * consumers);
+                (vec![s], vec![r])
+            }
+        };
+    let shared: Vec<Mutex<Receiver<TileWork>>> = receivers.into_iter().map(Mutex::new).collect();
+    std::thread::scope(|s| {
+        let prod: Vec<_> = (0..producers)
+            .map(|p| {
+                let senders = senders.clone();
+                let queue = &queue;
+                s.spawn(move || {
+                    let mut busy = Duration::ZERO;
+                    let mut scratch = Scratch::default();
+                    for idx in queue.for_worker(p) {
+                        let t0 = Instant::now();
+                        let mut work = TileWork::default();
+                        plan.produce(idx, &mut work, &mut scratch);
+                        busy += t0.elapsed();
+                        let to = if senders.len() == 1 {
+                            0
+                        } else {
+                            idx % senders.len()
+                        };
+                        if senders[to].send(work).is_err() {
+                            break;
+                        }
+                    }
+                    busy
+                })
+            })
+            .collect();
+        drop(senders);
+        let cons: Vec<_> = (0..consumers)
+            .map(|c| {
+                let rx = &shared[if shared.len() == 1 { 0 } else { c }];
+                s.spawn(move || {
+                    let mut out = WorkerOut::default();
+                    loop {
+                        let t0 = Instant::now();
+                        let got = rx.lock().expect("queue lock").recv();
+                        out.wait += t0.elapsed();
+                        let Ok(work) = got else { break };
+                        let t1 = Instant::now();
+                        let mut px = Vec::with_capacity(work.rays.len());
+                        consume(plan, kernel, &work, &mut px, &mut out.counters);
+                        out.consume += t1.elapsed();
+                        out.rays_traversed += work.rays_traversed;
+                        out.frusta += work.frusta;
+                        out.segments += work.segments;
+                        out.tiles.push((work.index, px));
+                    }
+                    out
+                })
+            })
+            .collect();
+        let busy = prod
+            .into_iter()
+            .map(|h| h.join().expect("producer panicked"))
+            .collect();
+        let outs = cons
+            .into_iter()
+            .map(|h| h.join().expect("consumer panicked"))
+            .collect();
+        (outs, busy)
+    })
+}

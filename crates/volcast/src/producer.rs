@@ -1,0 +1,492 @@
+//! The producer: finds the non-empty parts of rays by traversing the octree, and turns
+//! them into per-ray sample-index ranges ([`crate::segments`]) for the consumer kernel.
+//!
+//! Three ways to find them:
+//! - **per ray** (exact, `k = 1`): a front-to-back parametric octree traversal of each
+//!   pixel's ray (Revelles et al. 2000, with mirroring for negative directions) emitting
+//!   the occupied leaves it crosses;
+//! - **frustum** (approximation, conservative, the default): per `k × k` subtile, every
+//!   occupied leaf whose box meets the frustum of the subtile's pixel rays; each leaf
+//!   becomes the depth interval no ray of the subtile can leave while inside it;
+//! - **corners** (approximation, the paper's literal scheme): the leaves crossed by the
+//!   subtile's 4 corner rays, each projected onto its corner ray's direction, united.
+
+// Per-axis loops over [f64; 3] read as the maths does.
+#![allow(clippy::needless_range_loop)]
+
+use crate::camera::{Camera, Projection, Ray};
+use crate::math::Vec3;
+use crate::octree::Occupancy;
+use crate::ray::{model_ray, sample_span};
+use crate::refine::{BitTable, LeafHash};
+use crate::volume::Volume;
+
+/// Per-frame geometry shared by all producers.
+pub struct Geometry<'a> {
+    pub volume: &'a Volume,
+    pub occ: &'a Occupancy,
+    pub camera: &'a Camera,
+    pub dt: f64,
+    pub spacing: Vec3,
+    pub inv_spacing: Vec3,
+    /// Index-space box of the volume.
+    pub box_lo: Vec3,
+    pub box_hi: Vec3,
+    pub orthographic: bool,
+}
+
+impl<'a> Geometry<'a> {
+    pub fn new(
+        volume: &'a Volume,
+        occ: &'a Occupancy,
+        camera: &'a Camera,
+        dt: f64,
+    ) -> Geometry<'a> {
+        let s = volume.spacing();
+        let d = volume.dims();
+        Geometry {
+            volume,
+            occ,
+            camera,
+            dt,
+            spacing: Vec3::from(s),
+            inv_spacing: Vec3::new(1.0 / s[0], 1.0 / s[1], 1.0 / s[2]),
+            box_lo: Vec3::splat(-0.5),
+            box_hi: Vec3::new(d[0] as f64 - 0.5, d[1] as f64 - 0.5, d[2] as f64 - 0.5),
+            orthographic: matches!(camera.projection(), Projection::Orthographic { .. }),
+        }
+    }
+
+    /// Model-space ray through continuous image coordinates.
+    #[inline]
+    pub fn ray_at(&self, x: f64, y: f64) -> Ray {
+        model_ray(self.volume, &self.camera.ray_at(x, y))
+    }
+
+    /// Index-space box of traversal-grid cell `g`, clipped to the volume; `None` if
+    /// the clip is empty.
+    #[inline]
+    pub fn cell_box(&self, level: u32, g: [u32; 3]) -> Option<(Vec3, Vec3)> {
+        let side = (self.occ.leaf_size << level) as f64;
+        let s = self.occ.leaf_size as f64;
+        let lo = Vec3::new(
+            g[0] as f64 * side - s,
+            g[1] as f64 * side - s,
+            g[2] as f64 * side - s,
+        );
+        let lo = Vec3::new(
+            lo.x.max(self.box_lo.x),
+            lo.y.max(self.box_lo.y),
+            lo.z.max(self.box_lo.z),
+        );
+        let hi = Vec3::new(
+            (g[0] as f64 * side - s + side).min(self.box_hi.x),
+            (g[1] as f64 * side - s + side).min(self.box_hi.y),
+            (g[2] as f64 * side - s + side).min(self.box_hi.z),
+        );
+        (lo.x < hi.x && lo.y < hi.y && lo.z < hi.z).then_some((lo, hi))
+    }
+
+    /// Front-to-back traversal of a model-space ray between `t_lo` and `t_hi`: calls
+    /// `emit(cell, t_in, t_out)` for every occupied grid cell (level 0) it crosses.
+    pub fn traverse(
+        &self,
+        ray: &Ray,
+        t_lo: f64,
+        t_hi: f64,
+        emit: &mut impl FnMut([u32; 3], f64, f64),
+    ) {
+        let occ = self.occ;
+        let s = occ.leaf_size as f64;
+        let size = occ.grid as f64 * s;
+        let root_lo = -s;
+        let o = ray.origin.mul(self.inv_spacing).to_array();
+        let d = ray.dir.mul(self.inv_spacing).to_array();
+        let mut st = Trav {
+            occ,
+            o2: [0.0; 3],
+            d2: [0.0; 3],
+            mask: 0,
+            root_lo,
+            s,
+            t_lo,
+            t_hi,
+        };
+        let mut t0 = [0.0; 3];
+        let mut t1 = [0.0; 3];
+        for a in 0..3 {
+            let (mut oa, mut da) = (o[a], d[a]);
+            if da < 0.0 {
+                oa = 2.0 * root_lo + size - oa;
+                da = -da;
+                st.mask |= 1 << a;
+            }
+            st.o2[a] = oa;
+            st.d2[a] = da;
+            if da > 0.0 {
+                let inv = 1.0 / da;
+                t0[a] = (root_lo - oa) * inv;
+                t1[a] = (root_lo + size - oa) * inv;
+            } else {
+                if oa < root_lo || oa >= root_lo + size {
+                    return;
+                }
+                t0[a] = f64::NEG_INFINITY;
+                t1[a] = f64::INFINITY;
+            }
+        }
+        st.node(occ.depth, [0, 0, 0], t0, t1, emit);
+    }
+}
+
+struct Trav<'o> {
+    occ: &'o Occupancy,
+    o2: [f64; 3],
+    d2: [f64; 3],
+    mask: u32,
+    root_lo: f64,
+    s: f64,
+    t_lo: f64,
+    t_hi: f64,
+}
+
+impl Trav<'_> {
+    fn node(
+        &self,
+        level: u32,
+        c: [u32; 3],
+        t0: [f64; 3],
+        t1: [f64; 3],
+        emit: &mut impl FnMut([u32; 3], f64, f64),
+    ) {
+        let tmin = t0[0].max(t0[1]).max(t0[2]);
+        let tmax = t1[0].min(t1[1]).min(t1[2]);
+        if tmax < tmin || tmax < self.t_lo || tmin > self.t_hi {
+            return;
+        }
+        if !self.occ.node(level, c) {
+            return;
+        }
+        if level == 0 {
+            emit(c, tmin.max(self.t_lo), tmax.min(self.t_hi));
+            return;
+        }
+        let mut tm = [0.0; 3];
+        let half = self.s * (1u64 << (level - 1)) as f64;
+        for a in 0..3 {
+            if self.d2[a] > 0.0 {
+                tm[a] = 0.5 * (t0[a] + t1[a]);
+            } else {
+                // Mirroring never applies to a zero direction: the node's own coordinate.
+                let mid = self.root_lo + (2 * c[a] as u64 + 1) as f64 * half;
+                tm[a] = if self.o2[a] < mid {
+                    f64::INFINITY
+                } else {
+                    f64::NEG_INFINITY
+                };
+            }
+        }
+        let mut ch = 0u32;
+        for a in 0..3 {
+            if tm[a] < tmin {
+                ch |= 1 << a;
+            }
+        }
+        loop {
+            let mut ct0 = [0.0; 3];
+            let mut ct1 = [0.0; 3];
+            let mut rc = [0u32; 3];
+            for a in 0..3 {
+                if ch & (1 << a) != 0 {
+                    ct0[a] = tm[a];
+                    ct1[a] = t1[a];
+                } else {
+                    ct0[a] = t0[a];
+                    ct1[a] = tm[a];
+                }
+                rc[a] = 2 * c[a] + (((ch ^ self.mask) >> a) & 1);
+            }
+            self.node(level - 1, rc, ct0, ct1, emit);
+            let exit = ct1[0].min(ct1[1]).min(ct1[2]);
+            if exit > self.t_hi {
+                return;
+            }
+            let mut next = ch;
+            for a in 0..3 {
+                if ct1[a] == exit {
+                    if ch & (1 << a) != 0 {
+                        return;
+                    }
+                    next |= 1 << a;
+                }
+            }
+            if next == ch {
+                return;
+            }
+            ch = next;
+        }
+    }
+}
+
+/// A convex region of rays: the half-spaces `n·x ≥ n·p` (model space).
+pub struct Frustum {
+    planes: [(Vec3, f64); 4],
+    /// Perspective: the common origin of the rays (depth = distance from it).
+    /// Orthographic: `None`, depth = `x · dir`.
+    apex: Option<Vec3>,
+    dir: Vec3,
+}
+
+impl Frustum {
+    /// The frustum of the model-space corner rays `c` (in order around the region).
+    pub fn new(c: [Ray; 4], orthographic: bool) -> Frustum {
+        let centre_o = (c[0].origin + c[1].origin + c[2].origin + c[3].origin) * 0.25;
+        let centre_d = (c[0].dir + c[1].dir + c[2].dir + c[3].dir).normalized();
+        let inside = centre_o + centre_d * 1.0;
+        let mut planes = [(Vec3::ZERO, 0.0); 4];
+        for i in 0..4 {
+            let (a, b) = (c[i], c[(i + 1) % 4]);
+            let n = if orthographic {
+                (b.origin - a.origin).cross(a.dir)
+            } else {
+                a.dir.cross(b.dir)
+            };
+            let mut n = n;
+            let mut off = n.dot(a.origin);
+            if n.dot(inside) < off {
+                n = n * -1.0;
+                off = -off;
+            }
+            planes[i] = (n, off);
+        }
+        Frustum {
+            planes,
+            apex: (!orthographic).then_some(c[0].origin),
+            dir: centre_d,
+        }
+    }
+
+    /// Whether the model-space box may meet the frustum (conservative).
+    #[inline]
+    pub fn meets(&self, lo: Vec3, hi: Vec3) -> bool {
+        for (n, off) in &self.planes {
+            let p = Vec3::new(
+                if n.x > 0.0 { hi.x } else { lo.x },
+                if n.y > 0.0 { hi.y } else { lo.y },
+                if n.z > 0.0 { hi.z } else { lo.z },
+            );
+            let scale = n.x.abs() * (hi.x - lo.x).max(1.0)
+                + n.y.abs() * (hi.y - lo.y).max(1.0)
+                + n.z.abs() * (hi.z - lo.z).max(1.0)
+                + off.abs();
+            if n.dot(p) - off < -1e-9 * scale {
+                return false;
+            }
+        }
+        true
+    }
+
+    /// Depth interval of a model-space box: perspective, the distances from the apex
+    /// (any ray from the apex is inside the box only at such `t`); orthographic, the
+    /// box projected on the common direction.
+    #[inline]
+    pub fn depth(&self, lo: Vec3, hi: Vec3) -> (f64, f64) {
+        match self.apex {
+            Some(e) => {
+                let near = Vec3::new(
+                    e.x.clamp(lo.x, hi.x),
+                    e.y.clamp(lo.y, hi.y),
+                    e.z.clamp(lo.z, hi.z),
+                );
+                let far = Vec3::new(
+                    if (e.x - lo.x).abs() > (hi.x - e.x).abs() {
+                        lo.x
+                    } else {
+                        hi.x
+                    },
+                    if (e.y - lo.y).abs() > (hi.y - e.y).abs() {
+                        lo.y
+                    } else {
+                        hi.y
+                    },
+                    if (e.z - lo.z).abs() > (hi.z - e.z).abs() {
+                        lo.z
+                    } else {
+                        hi.z
+                    },
+                );
+                ((near - e).length(), (far - e).length())
+            }
+            None => project(lo, hi, Vec3::ZERO, self.dir),
+        }
+    }
+
+    /// The offset to subtract from a depth to get `t` along `ray`.
+    #[inline]
+    pub fn offset(&self, ray: &Ray) -> f64 {
+        match self.apex {
+            Some(_) => 0.0,
+            None => ray.origin.dot(self.dir),
+        }
+    }
+}
+
+/// `[min, max]` of `(x − o)·d` over the box.
+#[inline]
+pub fn project(lo: Vec3, hi: Vec3, o: Vec3, d: Vec3) -> (f64, f64) {
+    let mut a = 0.0;
+    let mut b = 0.0;
+    for axis in 0..3 {
+        let (l, h, oo, dd) = (lo.get(axis), hi.get(axis), o.get(axis), d.get(axis));
+        let (x, y) = ((l - oo) * dd, (h - oo) * dd);
+        a += x.min(y);
+        b += x.max(y);
+    }
+    (a, b)
+}
+
+impl Geometry<'_> {
+    /// Every occupied grid cell whose (clipped) box meets `f`: calls `emit(cell, lo, hi)`
+    /// with the model-space box.
+    pub fn frustum_cells(&self, f: &Frustum, emit: &mut impl FnMut([u32; 3], Vec3, Vec3)) {
+        self.frustum_node(f, self.occ.depth, [0, 0, 0], emit);
+    }
+
+    fn frustum_node(
+        &self,
+        f: &Frustum,
+        level: u32,
+        c: [u32; 3],
+        emit: &mut impl FnMut([u32; 3], Vec3, Vec3),
+    ) {
+        if !self.occ.node(level, c) {
+            return;
+        }
+        let Some((lo, hi)) = self.cell_box(level, c) else {
+            return;
+        };
+        let (lo, hi) = (lo.mul(self.spacing), hi.mul(self.spacing));
+        if !f.meets(lo, hi) {
+            return;
+        }
+        if level == 0 {
+            emit(c, lo, hi);
+            return;
+        }
+        for ch in 0..8u32 {
+            let cc = [
+                2 * c[0] + (ch & 1),
+                2 * c[1] + ((ch >> 1) & 1),
+                2 * c[2] + ((ch >> 2) & 1),
+            ];
+            self.frustum_node(f, level - 1, cc, emit);
+        }
+    }
+
+    /// Sets the refining bit of the real leaf of grid cell `g`.
+    #[inline]
+    pub fn mark(&self, hash: &LeafHash, table: &mut BitTable, g: [u32; 3]) {
+        table.set(hash.slot(self.occ.real_leaf(g)));
+    }
+
+    /// The paper's corner ray: occupied leaves it crosses, each as the leaf's box
+    /// projected onto the ray (`t` interval along the ray), and their refining bits.
+    pub fn corner_ray(
+        &self,
+        ray: &Ray,
+        hash: Option<&LeafHash>,
+        intervals: &mut Vec<(f64, f64)>,
+        table: Option<&mut BitTable>,
+    ) -> bool {
+        let Some(span) = sample_span(self.volume, ray, self.dt) else {
+            return false;
+        };
+        let mut table = table;
+        self.traverse(ray, span.t_entry, span.t_exit, &mut |g, _, _| {
+            if let Some((lo, hi)) = self.cell_box(0, g) {
+                intervals.push(project(
+                    lo.mul(self.spacing),
+                    hi.mul(self.spacing),
+                    ray.origin,
+                    ray.dir,
+                ));
+            }
+            if let (Some(h), Some(t)) = (hash, table.as_deref_mut()) {
+                self.mark(h, t, g);
+            }
+        });
+        true
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::camera::Orbit;
+    use crate::octree::{MinMaxOctree, Occupancy};
+    use crate::volume::VoxelData;
+
+    /// Brute force: the occupied leaves the samples of a ray fall in.
+    #[test]
+    fn traversal_finds_every_occupied_leaf_a_ray_samples() {
+        let n = 37;
+        let mut d = vec![0u8; n * n * n];
+        // Scattered non-zero voxels.
+        for i in 0..d.len() {
+            if (i * 7919) % 97 == 0 {
+                d[i] = 200;
+            }
+        }
+        let v = Volume::new([n, n, n], VoxelData::U8(d)).unwrap();
+        let tree = MinMaxOctree::build(&v, 4).unwrap();
+        let leaf: Vec<bool> = tree.minmax.iter().map(|&(_, hi)| hi > 0.0).collect();
+        let occ = Occupancy::from_leaves(&tree, leaf);
+        for (az, el, ortho) in [
+            (10.0, 20.0, false),
+            (90.0, 0.0, true),
+            (0.0, 0.0, true),
+            (200.0, -35.0, false),
+        ] {
+            let cam = Camera::orbit(
+                &v,
+                &Orbit {
+                    azimuth_deg: az,
+                    elevation_deg: el,
+                    orthographic: ortho,
+                    zoom: 1.3,
+                    ..Orbit::default()
+                },
+                24,
+                24,
+            )
+            .unwrap();
+            let g = Geometry::new(&v, &occ, &cam, 0.5);
+            for py in 0..24 {
+                for px in 0..24 {
+                    let ray = crate::ray::pixel_model_ray(&v, &cam, px, py);
+                    let Some(span) = sample_span(&v, &ray, 0.5) else {
+                        continue;
+                    };
+                    let mut got = Vec::new();
+                    g.traverse(&ray, span.t_entry, span.t_exit, &mut |c, a, b| {
+                        got.push((occ.real_leaf(c), a, b))
+                    });
+                    // Front to back.
+                    assert!(got.windows(2).all(|w| w[0].1 <= w[1].1 + 1e-9));
+                    for i in 0..span.count {
+                        let t = span.t(i, 0.5);
+                        let p = crate::ray::index_point(&ray, t, g.inv_spacing);
+                        let l = crate::refine::leaf_of(p, v.dims(), 4);
+                        if occ.leaf_occupied(l) {
+                            assert!(
+                                got.iter()
+                                    .any(|&(gl, a, b)| gl == l && t >= a - 1e-6 && t <= b + 1e-6),
+                                "az {az} ortho {ortho} px {px},{py} sample {i} leaf {l:?}"
+                            );
+                        }
+                    }
+                }
+            }
+        }
+    }
+}

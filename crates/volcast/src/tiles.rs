@@ -1,0 +1,145 @@
+//! The image cut into square tiles, visited in Z (Morton) order, and how tiles go to
+//! workers: statically (tile `i` of the Morton order to worker `i mod n`, the paper's
+//! scheme) or dynamically (workers take the next tile from a shared counter).
+
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use crate::options::Assignment;
+use crate::VolcastError;
+
+/// One tile: pixels `[x0, x0 + w) × [y0, y0 + h)`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Tile {
+    pub x0: u32,
+    pub y0: u32,
+    pub w: u32,
+    pub h: u32,
+}
+
+/// Interleaves the bits of `x` and `y` (x in the even bits).
+pub fn morton(x: u32, y: u32) -> u64 {
+    fn spread(v: u32) -> u64 {
+        let mut v = v as u64;
+        v = (v | (v << 16)) & 0x0000_FFFF_0000_FFFF;
+        v = (v | (v << 8)) & 0x00FF_00FF_00FF_00FF;
+        v = (v | (v << 4)) & 0x0F0F_0F0F_0F0F_0F0F;
+        v = (v | (v << 2)) & 0x3333_3333_3333_3333;
+        v = (v | (v << 1)) & 0x5555_5555_5555_5555;
+        v
+    }
+    spread(x) | (spread(y) << 1)
+}
+
+/// The tiles of a `width × height` image in Morton order of their tile coordinates.
+pub fn tiles_in_z_order(width: u32, height: u32, tile: u32) -> Result<Vec<Tile>, VolcastError> {
+    if tile == 0 {
+        return Err(VolcastError::InvalidOption(
+            "--tile-size 0: tiles must be at least 1 pixel".into(),
+        ));
+    }
+    if tile > width.max(height) {
+        return Err(VolcastError::InvalidOption(format!(
+            "--tile-size {tile} is larger than the {width}x{height} image"
+        )));
+    }
+    let (tx, ty) = (width.div_ceil(tile), height.div_ceil(tile));
+    let mut order: Vec<(u64, u32, u32)> = (0..ty)
+        .flat_map(|y| (0..tx).map(move |x| (morton(x, y), x, y)))
+        .collect();
+    order.sort_unstable_by_key(|e| e.0);
+    Ok(order
+        .into_iter()
+        .map(|(_, x, y)| {
+            let (x0, y0) = (x * tile, y * tile);
+            Tile {
+                x0,
+                y0,
+                w: tile.min(width - x0),
+                h: tile.min(height - y0),
+            }
+        })
+        .collect())
+}
+
+/// Hands out tile indices (into the Morton order) to `workers` workers.
+pub struct TileQueue {
+    assignment: Assignment,
+    count: usize,
+    workers: usize,
+    next: AtomicUsize,
+}
+
+impl TileQueue {
+    pub fn new(assignment: Assignment, count: usize, workers: usize) -> TileQueue {
+        TileQueue {
+            assignment,
+            count,
+            workers: workers.max(1),
+            next: AtomicUsize::new(0),
+        }
+    }
+
+    /// An iterator over the tiles worker `w` renders.
+    pub fn for_worker(&self, w: usize) -> impl Iterator<Item = usize> + '_ {
+        let mut i = w;
+        std::iter::from_fn(move || match self.assignment {
+            Assignment::StaticZOrder => {
+                let r = (i < self.count).then_some(i);
+                i += self.workers;
+                r
+            }
+            Assignment::Dynamic => {
+                let n = self.next.fetch_add(1, Ordering::Relaxed);
+                (n < self.count).then_some(n)
+            }
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn z_order_of_a_4x4_grid() {
+        let t = tiles_in_z_order(64, 64, 16).unwrap();
+        let coords: Vec<(u32, u32)> = t.iter().map(|t| (t.x0 / 16, t.y0 / 16)).collect();
+        assert_eq!(
+            &coords[..8],
+            &[
+                (0, 0),
+                (1, 0),
+                (0, 1),
+                (1, 1),
+                (2, 0),
+                (3, 0),
+                (2, 1),
+                (3, 1)
+            ]
+        );
+        assert_eq!(coords.len(), 16);
+    }
+
+    #[test]
+    fn partial_tiles_and_bad_sizes() {
+        let t = tiles_in_z_order(20, 10, 16).unwrap();
+        assert_eq!(t.len(), 2);
+        assert_eq!(t.iter().map(|t| t.w * t.h).sum::<u32>(), 200);
+        assert!(tiles_in_z_order(20, 10, 0).is_err());
+        assert!(tiles_in_z_order(20, 10, 21).is_err());
+    }
+
+    #[test]
+    fn static_and_dynamic_cover_every_tile_once() {
+        for a in [Assignment::StaticZOrder, Assignment::Dynamic] {
+            let q = TileQueue::new(a, 10, 3);
+            let mut all: Vec<usize> = (0..3)
+                .flat_map(|w| q.for_worker(w).collect::<Vec<_>>())
+                .collect();
+            all.sort_unstable();
+            assert_eq!(all, (0..10).collect::<Vec<_>>());
+        }
+        let q = TileQueue::new(Assignment::StaticZOrder, 10, 3);
+        assert_eq!(q.for_worker(1).collect::<Vec<_>>(), vec![1, 4, 7]);
+    }
+}
