@@ -35,6 +35,7 @@ impl Vec3 {
         self / self.length()
     }
     /// Component-wise product.
+    #[allow(clippy::should_implement_trait)]
     pub fn mul(self, o: Vec3) -> Vec3 {
         Vec3::new(self.x * o.x, self.y * o.y, self.z * o.z)
     }

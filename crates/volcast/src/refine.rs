@@ -57,7 +57,7 @@ pub struct BitTable {
 impl BitTable {
     pub fn new(bits: u32) -> BitTable {
         BitTable {
-            words: vec![0; ((1usize << bits) + 63) / 64],
+            words: vec![0; (1usize << bits).div_ceil(64)],
         }
     }
     #[inline]

@@ -1,0 +1,351 @@
+//! Flags shared by the subcommands that load and render volumes.
+
+use anyhow::{anyhow, bail, Context, Result};
+use clap::Args;
+use volcast::camera::Orbit;
+use volcast::options::{Assignment, Emptiness, Pipeline, SimdChoice};
+use volcast::{EngineKind, RenderOptions, VoxelType};
+use volcast_io::{LoadOptions, Loaded};
+
+/// The built-in volume rendered when no input is given.
+pub const DEFAULT_INPUT: &str = "builtin:shepp-logan";
+
+#[derive(Args, Debug, Clone)]
+pub struct VolumeArgs {
+    /// Dimensions X,Y,Z of a headerless raw file (overrides the file name).
+    #[arg(long, value_name = "X,Y,Z")]
+    pub dims: Option<String>,
+    /// Voxel type of a raw file: uint8, uint16, int16, float32.
+    #[arg(long = "type", value_name = "TYPE")]
+    pub voxel_type: Option<String>,
+    /// Voxel spacing X,Y,Z (overrides the file's).
+    #[arg(long, value_name = "X,Y,Z")]
+    pub spacing: Option<String>,
+}
+
+fn parse_triple<T: std::str::FromStr>(flag: &str, s: &str) -> Result<[T; 3]> {
+    let parts: Vec<&str> = s.split([',', 'x']).collect();
+    if parts.len() != 3 {
+        bail!("{flag} '{s}' needs three values like 256,256,128");
+    }
+    let mut out = Vec::with_capacity(3);
+    for p in parts {
+        out.push(
+            p.trim()
+                .parse::<T>()
+                .map_err(|_| anyhow!("{flag} '{s}': '{p}' is not a number"))?,
+        );
+    }
+    Ok([out.remove(0), out.remove(0), out.remove(0)])
+}
+
+impl VolumeArgs {
+    #[allow(clippy::needless_update)] // LoadOptions grows with the readers
+    pub fn load_options(&self) -> Result<LoadOptions> {
+        let dims = self
+            .dims
+            .as_deref()
+            .map(|s| parse_triple::<usize>("--dims", s))
+            .transpose()?;
+        let voxel_type = self
+            .voxel_type
+            .as_deref()
+            .map(|s| {
+                VoxelType::parse(s).ok_or_else(|| {
+                    anyhow!("--type '{s}' is unknown; use uint8, uint16, int16 or float32")
+                })
+            })
+            .transpose()?;
+        let spacing = self
+            .spacing
+            .as_deref()
+            .map(|s| parse_triple::<f64>("--spacing", s))
+            .transpose()?;
+        if let Some(s) = spacing {
+            if s.iter().any(|v| !v.is_finite() || *v <= 0.0) {
+                bail!("--spacing {s:?} must be finite and positive");
+            }
+        }
+        Ok(LoadOptions {
+            dims,
+            voxel_type,
+            spacing,
+            ..LoadOptions::default()
+        })
+    }
+
+    pub fn load(&self, input: &str) -> Result<Loaded> {
+        Ok(volcast_io::load(input, &self.load_options()?)?)
+    }
+}
+
+#[derive(Args, Debug, Clone)]
+pub struct CameraArgs {
+    /// Image size WIDTHxHEIGHT in pixels.
+    #[arg(long, default_value = "512x512", value_name = "WxH")]
+    pub size: String,
+    /// Turn the view about the volume's vertical (z) axis, in degrees.
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    pub azimuth: f64,
+    /// Raise the eye above the horizontal, in degrees.
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    pub elevation: f64,
+    /// Magnification; 1 fits the whole volume.
+    #[arg(long, default_value_t = 1.0)]
+    pub zoom: f64,
+    /// Orthographic instead of perspective projection.
+    #[arg(long)]
+    pub ortho: bool,
+    /// Vertical field of view of the perspective camera, in degrees.
+    #[arg(long, default_value_t = 30.0)]
+    pub fov: f64,
+}
+
+impl CameraArgs {
+    pub fn size(&self) -> Result<(u32, u32)> {
+        let (w, h) = self
+            .size
+            .split_once(['x', 'X'])
+            .ok_or_else(|| anyhow!("--size '{}' must look like 512x512", self.size))?;
+        let parse = |s: &str| -> Result<u32> {
+            s.trim()
+                .parse::<u32>()
+                .map_err(|_| anyhow!("--size '{}' must look like 512x512", self.size))
+        };
+        let (w, h) = (parse(w)?, parse(h)?);
+        let max = volcast::camera::MAX_IMAGE_SIDE;
+        if w == 0 || h == 0 || w > max || h > max {
+            bail!("--size {w}x{h}: each side must be between 1 and {max}");
+        }
+        Ok((w, h))
+    }
+
+    pub fn orbit(&self) -> Result<Orbit> {
+        for (flag, v) in [
+            ("--azimuth", self.azimuth),
+            ("--elevation", self.elevation),
+            ("--zoom", self.zoom),
+            ("--fov", self.fov),
+        ] {
+            if !v.is_finite() {
+                bail!("{flag} {v} is not a finite number");
+            }
+        }
+        if self.zoom <= 0.0 {
+            bail!("--zoom {} must be positive", self.zoom);
+        }
+        if !(self.fov > 0.0 && self.fov < 179.0) {
+            bail!("--fov {} must be between 0 and 179 degrees", self.fov);
+        }
+        Ok(Orbit {
+            azimuth_deg: self.azimuth,
+            elevation_deg: self.elevation,
+            zoom: self.zoom,
+            orthographic: self.ortho,
+            fov_y_deg: self.fov,
+            pan: [0.0, 0.0],
+        })
+    }
+}
+
+/// The engines' knobs (paper defaults).
+#[derive(Args, Debug, Clone)]
+pub struct EngineArgs {
+    /// reference (exact, slow), conventional, or streaming (the paper's engine).
+    #[arg(long)]
+    pub engine: Option<String>,
+    /// Worker threads (default: every core).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Early ray termination threshold in (0, 1], or "off".
+    #[arg(long, value_name = "T|off")]
+    pub early_termination: Option<String>,
+    /// Tile side in pixels.
+    #[arg(long)]
+    pub tile_size: Option<u32>,
+    /// Approximation interval: traverse every k-th ray (1 = every ray).
+    #[arg(long)]
+    pub k: Option<u32>,
+    /// Refining by the leaf hash table: on or off.
+    #[arg(long, value_name = "on|off")]
+    pub refine: Option<String>,
+    /// Size of the refining table as a power of two.
+    #[arg(long)]
+    pub hash_bits: Option<u32>,
+    /// Seed of the refining hash.
+    #[arg(long)]
+    pub hash_seed: Option<u64>,
+    /// Octree leaf side in voxels (power of two).
+    #[arg(long)]
+    pub leaf_size: Option<usize>,
+    /// Volume layout: bricked or linear.
+    #[arg(long, value_name = "bricked|linear")]
+    pub layout: Option<String>,
+    /// Brick side in voxels.
+    #[arg(long)]
+    pub brick_size: Option<usize>,
+    /// Software prefetch of upcoming bricks: on or off.
+    #[arg(long, value_name = "on|off")]
+    pub prefetch: Option<String>,
+    /// Tile assignment: static (Z order, the paper) or dynamic.
+    #[arg(long, value_name = "static|dynamic")]
+    pub assignment: Option<String>,
+    /// Pipeline: split (producer and consumer threads) or fused.
+    #[arg(long, value_name = "split|fused")]
+    pub pipeline: Option<String>,
+    /// Producer threads of the split pipeline.
+    #[arg(long)]
+    pub producers: Option<usize>,
+    /// SIMD path: auto, scalar, avx2, avx512.
+    #[arg(long)]
+    pub simd: Option<String>,
+    /// Emptiness test: opacity (from the transfer function) or raw:N (max value below N).
+    #[arg(long, value_name = "opacity|raw:N")]
+    pub emptiness: Option<String>,
+}
+
+fn on_off(flag: &str, s: &str) -> Result<bool> {
+    match s {
+        "on" | "true" | "yes" | "1" => Ok(true),
+        "off" | "false" | "no" | "0" => Ok(false),
+        _ => bail!("{flag} '{s}' must be on or off"),
+    }
+}
+
+impl EngineArgs {
+    pub fn options(&self) -> Result<RenderOptions> {
+        let mut o = RenderOptions::default();
+        if let Some(e) = &self.engine {
+            o.engine = EngineKind::parse(e).ok_or_else(|| {
+                anyhow!("--engine '{e}' is unknown; use reference, conventional or streaming")
+            })?;
+        }
+        o.threads = self.threads.or(o.threads);
+        if let Some(t) = &self.early_termination {
+            o.early_termination = if t == "off" {
+                None
+            } else {
+                Some(t.parse::<f64>().map_err(|_| {
+                    anyhow!("--early-termination '{t}' must be a number in (0, 1] or off")
+                })?)
+            };
+        }
+        if let Some(v) = self.tile_size {
+            o.tile_size = v;
+        }
+        if let Some(v) = self.k {
+            o.k = v;
+        }
+        if let Some(v) = &self.refine {
+            o.refine = on_off("--refine", v)?;
+        }
+        if let Some(v) = self.hash_bits {
+            o.hash_bits = v;
+        }
+        if let Some(v) = self.hash_seed {
+            o.hash_seed = v;
+        }
+        if let Some(v) = self.leaf_size {
+            o.leaf_size = v;
+        }
+        if let Some(v) = &self.layout {
+            o.bricked = match v.as_str() {
+                "bricked" => true,
+                "linear" => false,
+                _ => bail!("--layout '{v}' must be bricked or linear"),
+            };
+        }
+        if let Some(v) = self.brick_size {
+            o.brick_size = v;
+        }
+        if let Some(v) = &self.prefetch {
+            o.prefetch = on_off("--prefetch", v)?;
+        }
+        if let Some(v) = &self.assignment {
+            o.assignment = match v.as_str() {
+                "static" => Assignment::StaticZOrder,
+                "dynamic" => Assignment::Dynamic,
+                _ => bail!("--assignment '{v}' must be static or dynamic"),
+            };
+        }
+        if let Some(v) = &self.pipeline {
+            o.pipeline = match v.as_str() {
+                "split" => Pipeline::Split,
+                "fused" => Pipeline::Fused,
+                _ => bail!("--pipeline '{v}' must be split or fused"),
+            };
+        }
+        if let Some(v) = self.producers {
+            o.producers = v;
+        }
+        if let Some(v) = &self.simd {
+            o.simd = match v.as_str() {
+                "auto" => SimdChoice::Auto,
+                "scalar" => SimdChoice::Scalar,
+                "avx2" => SimdChoice::Avx2,
+                "avx512" => SimdChoice::Avx512,
+                _ => bail!("--simd '{v}' must be auto, scalar, avx2 or avx512"),
+            };
+        }
+        if let Some(v) = &self.emptiness {
+            o.emptiness = if v == "opacity" {
+                Emptiness::Opacity
+            } else if let Some(n) = v.strip_prefix("raw:") {
+                Emptiness::RawBelow(
+                    n.parse()
+                        .with_context(|| format!("--emptiness '{v}': '{n}' is not an integer"))?,
+                )
+            } else {
+                bail!("--emptiness '{v}' must be opacity or raw:N");
+            };
+        }
+        o.validate()?;
+        Ok(o)
+    }
+}
+
+/// Parses a colour: a name, `#rrggbb`, `r,g,b` in 0–1, or `transparent` (→ `None`).
+pub fn parse_color(s: &str) -> Result<Option<[f32; 3]>> {
+    let named = match s.to_ascii_lowercase().as_str() {
+        "transparent" | "none" => return Ok(None),
+        "black" => Some([0.0, 0.0, 0.0]),
+        "white" => Some([1.0, 1.0, 1.0]),
+        "gray" | "grey" => Some([0.5, 0.5, 0.5]),
+        _ => None,
+    };
+    if let Some(c) = named {
+        return Ok(Some(c));
+    }
+    if let Some(hex) = s.strip_prefix('#') {
+        if hex.len() == 6 {
+            if let Ok(v) = u32::from_str_radix(hex, 16) {
+                let c = |shift: u32| ((v >> shift) & 0xff) as f32 / 255.0;
+                return Ok(Some([c(16), c(8), c(0)]));
+            }
+        }
+    }
+    if let Ok(t) = parse_triple::<f32>("--background", s) {
+        if t.iter().all(|v| (0.0..=1.0).contains(v)) {
+            return Ok(Some(t));
+        }
+    }
+    bail!("--background '{s}' must be black, white, gray, transparent, #rrggbb or r,g,b in 0..1")
+}
+
+/// The preset that suits a file, by its name (the paper datasets), else `grayscale`.
+pub fn default_tf_for(input: &str) -> &'static str {
+    if input.starts_with("builtin:shepp-logan") {
+        return "shepp-logan";
+    }
+    let name = std::path::Path::new(input)
+        .file_name()
+        .and_then(|n| n.to_str())
+        .unwrap_or("")
+        .to_ascii_lowercase();
+    for p in ["foot", "aneurism", "engine", "fuel"] {
+        if name.starts_with(p) {
+            return p;
+        }
+    }
+    "grayscale"
+}

@@ -1,0 +1,196 @@
+//! `volcast render`: one image of one volume.
+
+use std::path::PathBuf;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use anyhow::{bail, Context, Result};
+use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
+use volcast::{Camera, Lighting, Mode, Renderer, Scene};
+
+use crate::args::{default_tf_for, parse_color, CameraArgs, EngineArgs, VolumeArgs, DEFAULT_INPUT};
+
+#[derive(Args, Debug)]
+pub struct RenderArgs {
+    /// A volume file, or builtin:shepp-logan[:N] / builtin:marschner-lobb[:N].
+    /// Default: the built-in Shepp–Logan phantom.
+    pub input: Option<String>,
+    /// Output PNG.
+    #[arg(short, long, default_value = "volcast.png")]
+    pub output: PathBuf,
+    #[command(flatten)]
+    pub volume: VolumeArgs,
+    #[command(flatten)]
+    pub camera: CameraArgs,
+    /// Transfer function: a preset name (`volcast tf list`) or a JSON file.
+    /// Default: the preset named after the file (foot, engine, …), else grayscale.
+    #[arg(long)]
+    pub tf: Option<String>,
+    /// Distance between samples, in voxels (of the smallest spacing).
+    #[arg(long, default_value_t = 1.0)]
+    pub step: f64,
+    /// Gradient (Blinn–Phong) shading with a head light.
+    #[arg(long)]
+    pub shading: bool,
+    /// dvr (compositing) or mip (maximum intensity projection).
+    #[arg(long, default_value = "dvr")]
+    pub mode: String,
+    /// Background: black, white, gray, #rrggbb, r,g,b or transparent.
+    #[arg(long, default_value = "black")]
+    pub background: String,
+    #[command(flatten)]
+    pub engine: EngineArgs,
+    /// Print the frame's statistics.
+    #[arg(long)]
+    pub stats: bool,
+    /// Write the frame's statistics as JSON to this file.
+    #[arg(long, value_name = "FILE")]
+    pub json: Option<PathBuf>,
+}
+
+/// Everything `render` needs, checked before any work starts.
+pub struct Job {
+    pub scene: Scene,
+    pub camera: Camera,
+    pub options: volcast::RenderOptions,
+    pub background: Option<[f32; 3]>,
+}
+
+/// Validates the flags and loads the volume: every bad input fails here, before any
+/// rendering and before any file is written.
+pub fn prepare(a: &RenderArgs) -> Result<Job> {
+    let input = a.input.clone().unwrap_or_else(|| DEFAULT_INPUT.to_string());
+    let (w, h) = a.camera.size()?;
+    let orbit = a.camera.orbit()?;
+    let mode = Mode::parse(&a.mode)
+        .with_context(|| format!("--mode '{}' is unknown; use dvr or mip", a.mode))?;
+    if !(a.step.is_finite() && a.step >= volcast::scene::MIN_STEP_VOXELS && a.step <= 100.0) {
+        bail!(
+            "--step {} must be a number of voxels between 0.001 and 100",
+            a.step
+        );
+    }
+    let background = parse_color(&a.background)?;
+    let options = a.engine.options()?;
+    let tf_spec =
+        a.tf.clone()
+            .unwrap_or_else(|| default_tf_for(&input).to_string());
+    let tf = volcast_io::load_transfer_function(&tf_spec)?;
+    let loaded = a.volume.load(&input)?;
+    let volume = Arc::new(loaded.volume);
+    let camera = Camera::orbit(&volume, &orbit, w, h)?;
+    let mut scene = Scene::new(volume, tf);
+    scene.mode = mode;
+    scene.step_voxels = a.step;
+    scene.lighting = a.shading.then(Lighting::default);
+    Ok(Job {
+        scene,
+        camera,
+        options,
+        background,
+    })
+}
+
+/// A progress bar that appears only on a terminal and only once a render takes longer
+/// than a moment.
+fn lazy_progress_bar() -> (volcast::render::ProgressFn, Arc<Mutex<Option<ProgressBar>>>) {
+    let start = Instant::now();
+    let slot: Arc<Mutex<Option<ProgressBar>>> = Arc::new(Mutex::new(None));
+    let bar_slot = slot.clone();
+    let f = move |done: u64, total: u64| {
+        if start.elapsed() < Duration::from_millis(400) || done >= total {
+            if done >= total {
+                if let Some(b) = bar_slot.lock().expect("bar lock").as_ref() {
+                    b.set_position(done);
+                }
+            }
+            return;
+        }
+        let mut guard = bar_slot.lock().expect("bar lock");
+        let bar = guard.get_or_insert_with(|| {
+            let b = ProgressBar::new(total);
+            b.set_style(
+                ProgressStyle::with_template("rendering {bar:40} {pos}/{len} tiles  {eta} left")
+                    .expect("valid template"),
+            );
+            b
+        });
+        bar.set_position(done);
+    };
+    (Arc::new(f), slot)
+}
+
+pub fn run(a: RenderArgs) -> Result<i32> {
+    let job = prepare(&a)?;
+    let mut renderer = Renderer::new();
+    let (progress, bar) = lazy_progress_bar();
+    renderer.set_progress(Some(progress));
+    let (frame, stats) = renderer.render(&job.scene, &job.camera, &job.options)?;
+    if let Some(b) = bar.lock().expect("bar lock").take() {
+        b.finish_and_clear();
+    }
+    volcast_io::write_png(&a.output, &frame, job.background)?;
+    if a.stats {
+        print_stats(&stats);
+    }
+    if let Some(path) = &a.json {
+        let text = serde_json::to_string_pretty(&stats)?;
+        write_atomic(path, text.as_bytes())?;
+    }
+    println!(
+        "wrote {} ({}x{}, {} engine, {:.1} ms)",
+        a.output.display(),
+        frame.width(),
+        frame.height(),
+        stats.engine,
+        stats.frame_ms
+    );
+    Ok(0)
+}
+
+/// Writes a small file through a temporary in the same folder, then renames it.
+pub fn write_atomic(path: &std::path::Path, bytes: &[u8]) -> Result<()> {
+    let dir = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    let tmp = dir.join(format!(
+        ".{}.tmp",
+        path.file_name().and_then(|n| n.to_str()).unwrap_or("out")
+    ));
+    std::fs::write(&tmp, bytes).with_context(|| format!("{}: cannot write", tmp.display()))?;
+    std::fs::rename(&tmp, path).with_context(|| format!("{}: cannot write", path.display()))?;
+    Ok(())
+}
+
+fn print_stats(s: &volcast::Stats) {
+    let list = |v: &[f64]| {
+        v.iter()
+            .map(|x| format!("{x:.2}"))
+            .collect::<Vec<_>>()
+            .join(" ")
+    };
+    println!(
+        "engine            {} ({} threads, simd {})",
+        s.engine, s.threads, s.simd
+    );
+    println!("image             {}x{}", s.width, s.height);
+    println!("frame             {:.2} ms", s.frame_ms);
+    println!("producer busy ms  {}", list(&s.producer_busy_ms));
+    println!("consumer busy ms  {}", list(&s.consumer_busy_ms));
+    println!("consumer wait ms  {}", list(&s.consumer_wait_ms));
+    println!("rays traversed    {}", s.rays_traversed);
+    println!("segments          {}", s.segments);
+    println!("samples evaluated {}", s.samples_evaluated);
+    println!("skipped by hash   {}", s.samples_skipped_by_hash);
+    println!("ended early       {}", s.rays_terminated_early);
+    println!(
+        "load balance      {:.1} % stddev",
+        s.load_balance_stddev_pct
+    );
+    println!(
+        "k used            {} (Proposition 1 fallbacks: {})",
+        s.k_used, s.proposition1_fallbacks
+    );
+}
