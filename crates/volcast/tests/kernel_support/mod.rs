@@ -101,7 +101,8 @@ pub fn kernel_frame_with<'f>(
                 continue;
             };
             let f = filter(x, y);
-            let r = ctx.render_ray(&ray, &span, &[0..span.count as u32], f.as_ref());
+            let all = 0..span.count as u32;
+            let r = ctx.render_ray(&ray, &span, std::slice::from_ref(&all), f.as_ref());
             frame.set(x, y, r.rgba);
             results.push(r);
         }
