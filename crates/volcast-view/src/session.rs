@@ -20,8 +20,8 @@ use crate::planner::Planner;
 use crate::protocol::{self, ClientMsg, FrameHeader, Purpose, Quality, RenderRequest};
 use crate::{log, ServerError, ServerState};
 
-/// Outgoing messages waiting for the socket; frames wait for room (one render at a time
-/// makes at most one frame pending), errors are dropped when it is full.
+/// Outgoing messages waiting for the socket; senders wait for room, so a client that
+/// does not read stops being read (TCP back-pressure) instead of growing a queue.
 const OUT_QUEUE: usize = 8;
 /// Save requests waiting; more are refused with an error.
 const SAVE_QUEUE: usize = 2;
@@ -104,13 +104,6 @@ pub(crate) async fn run(socket: WebSocket, state: Arc<ServerState>) {
     let mut window = Instant::now();
     let mut in_window = 0u32;
     let mut told_rate = false;
-    let reject = |id: Option<u64>, msg: &str, counters: &Counters| {
-        let n = counters.errors.fetch_add(1, Ordering::Relaxed) + 1;
-        if n <= MAX_LOGGED_ERRORS {
-            log(&format!("session {session}: refused a message: {msg}"));
-        }
-        let _ = out_tx.try_send(error_text(id, msg));
-    };
     while let Some(msg) = stream.next().await {
         let msg = match msg {
             Ok(m) => m,
@@ -122,11 +115,8 @@ pub(crate) async fn run(socket: WebSocket, state: Arc<ServerState>) {
         let text = match msg {
             Message::Text(t) => t,
             Message::Binary(_) => {
-                reject(
-                    None,
-                    "binary messages are not understood; send JSON text",
-                    &counters,
-                );
+                let msg = "binary messages are not understood; send JSON text";
+                reject(&out_tx, session, &counters, None, msg).await;
                 continue;
             }
             Message::Close(_) => break,
@@ -143,25 +133,24 @@ pub(crate) async fn run(socket: WebSocket, state: Arc<ServerState>) {
         if in_window > limits.max_messages_per_sec {
             if !told_rate {
                 told_rate = true;
-                reject(
-                    None,
-                    &format!(
-                        "more than {} messages in a second: the rest of this second's are dropped",
-                        limits.max_messages_per_sec
-                    ),
-                    &counters,
+                let msg = format!(
+                    "more than {} messages in a second: the rest of this second's are dropped",
+                    limits.max_messages_per_sec
                 );
+                reject(&out_tx, session, &counters, None, &msg).await;
             }
             continue;
         }
         let parsed = protocol::parse(text.as_str(), &limits);
         match parsed {
-            Err(e) => reject(None, &e.to_string(), &counters),
+            Err(e) => reject(&out_tx, session, &counters, None, &e.to_string()).await,
             Ok(ClientMsg::Hello) => {
-                let _ = out_tx.try_send(Message::Text(state.info_json.clone().into()));
+                let _ = out_tx
+                    .send(Message::Text(state.info_json.clone().into()))
+                    .await;
             }
             Ok(ClientMsg::Render(r)) => match r.validate(&limits) {
-                Err(e) => reject(Some(r.id), &e.to_string(), &counters),
+                Err(e) => reject(&out_tx, session, &counters, Some(r.id), &e.to_string()).await,
                 Ok(req) => {
                     let p = Arc::new(Pending {
                         req,
@@ -175,11 +164,8 @@ pub(crate) async fn run(socket: WebSocket, state: Arc<ServerState>) {
                         Purpose::Save => {
                             let id = p.req.id;
                             if save_tx.try_send(p).is_err() {
-                                reject(
-                                    Some(id),
-                                    "two saves are already waiting; try again",
-                                    &counters,
-                                );
+                                let msg = "two saves are already waiting; try again";
+                                reject(&out_tx, session, &counters, Some(id), msg).await;
                             }
                         }
                     }
@@ -200,6 +186,22 @@ pub(crate) async fn run(socket: WebSocket, state: Arc<ServerState>) {
         counters.errors.load(Ordering::Relaxed),
         state.active_sessions() - 1
     ));
+}
+
+/// Answers a refused message with an error (waiting for room in the outgoing queue, so
+/// a client that floods without reading only slows itself down) and logs it.
+async fn reject(
+    out: &mpsc::Sender<Message>,
+    session: u64,
+    counters: &Counters,
+    id: Option<u64>,
+    msg: &str,
+) {
+    let n = counters.errors.fetch_add(1, Ordering::Relaxed) + 1;
+    if n <= MAX_LOGGED_ERRORS {
+        log(&format!("session {session}: refused a message: {msg}"));
+    }
+    let _ = out.send(error_text(id, msg)).await;
 }
 
 enum Job {
