@@ -1,0 +1,126 @@
+//! The `volcast` binary end to end: default render, `info` on real data, and bad input
+//! (exit code 2, one clear message, no output file left behind).
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn volcast(args: &[&str], dir: &Path) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_volcast"))
+        .args(args)
+        .current_dir(dir)
+        .output()
+        .expect("volcast runs")
+}
+
+fn shared_data() -> Option<PathBuf> {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data");
+    if p.is_dir() {
+        Some(p.canonicalize().unwrap())
+    } else {
+        eprintln!("skipping: ../shared/data is absent");
+        None
+    }
+}
+
+fn png_pixels(path: &Path) -> Vec<u8> {
+    volcast_io::read_png_rgba8(path).unwrap().2
+}
+
+#[test]
+fn default_render_writes_a_non_uniform_png() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = volcast(&["render", "--size", "96x80"], dir.path());
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.contains("volcast.png"), "says where it wrote: {stdout}");
+    let (w, h, px) = volcast_io::read_png_rgba8(&dir.path().join("volcast.png")).unwrap();
+    assert_eq!((w, h), (96, 80));
+    let first = &px[0..4];
+    let distinct = px.chunks_exact(4).filter(|p| p != &first).count();
+    assert!(distinct > 500, "image is nearly uniform: {distinct} pixels differ");
+}
+
+#[test]
+fn render_is_deterministic_and_honours_flags() {
+    let dir = tempfile::tempdir().unwrap();
+    let args = [
+        "render",
+        "builtin:marschner-lobb:24",
+        "--size",
+        "32x32",
+        "--azimuth",
+        "30",
+        "--elevation",
+        "-20",
+        "--tf",
+        "grayscale",
+        "--mode",
+        "mip",
+        "--ortho",
+    ];
+    let mut a = args.to_vec();
+    a.extend(["-o", "a.png"]);
+    let mut b = args.to_vec();
+    b.extend(["-o", "b.png", "--threads", "1"]);
+    assert!(volcast(&a, dir.path()).status.success());
+    assert!(volcast(&b, dir.path()).status.success());
+    assert_eq!(png_pixels(&dir.path().join("a.png")), png_pixels(&dir.path().join("b.png")));
+    let cmp = volcast(&["compare", "a.png", "b.png"], dir.path());
+    assert!(String::from_utf8_lossy(&cmp.stdout).contains("max_channel_error 0"));
+}
+
+#[test]
+fn info_reports_the_engine_dataset() {
+    let Some(data) = shared_data() else { return };
+    let path = data.join("paper/engine_256x256x128_uint8.raw");
+    let out = volcast(&["info", path.to_str().unwrap()], Path::new("."));
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("256x256x128"), "{text}");
+    assert!(text.contains("uint8"), "{text}");
+    // The true extremes, read straight from the bytes.
+    let bytes = std::fs::read(&path).unwrap();
+    let (lo, hi) = (bytes.iter().min().unwrap(), bytes.iter().max().unwrap());
+    assert!(text.contains(&format!("range      {lo} .. {hi}")), "{text}");
+}
+
+/// Runs a failing command: exit code 2, a message containing `needle`, no output file.
+fn fails_cleanly(args: &[&str], needle: &str) {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("short_4x4x4_uint8.raw"), [0u8; 10]).unwrap();
+    let out = volcast(args, dir.path());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+    assert!(err.contains(needle), "{args:?}: expected '{needle}' in: {err}");
+    assert!(!err.contains("panicked"), "{err}");
+    let left: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .filter(|n| n != "short_4x4x4_uint8.raw")
+        .collect();
+    assert!(left.is_empty(), "{args:?} left files behind: {left:?}");
+}
+
+#[test]
+fn bad_input_is_refused_with_exit_code_2() {
+    fails_cleanly(&["render", "missing.raw"], "missing.raw: no such file");
+    fails_cleanly(&["render", "short_4x4x4_uint8.raw"], "holds 10 bytes but 4x4x4 uint8 needs 64");
+    fails_cleanly(
+        &["render", "short_4x4x4_uint8.raw", "--type", "complex"],
+        "--type 'complex' is unknown",
+    );
+    fails_cleanly(&["render", "--tf", "nonesuch"], "unknown preset 'nonesuch'");
+    fails_cleanly(&["render", "--size", "0x10"], "--size 0x10");
+    fails_cleanly(&["render", "--size", "100000x100000"], "between 1 and");
+    fails_cleanly(&["render", "--size", "huge"], "--size 'huge'");
+    fails_cleanly(&["render", "--azimuth", "NaN"], "--azimuth NaN");
+    fails_cleanly(&["render", "--zoom", "inf"], "--zoom inf");
+    fails_cleanly(&["render", "--step", "0"], "--step 0");
+    fails_cleanly(&["render", "--mode", "xray"], "--mode 'xray'");
+    fails_cleanly(&["render", "--engine", "gpu"], "--engine 'gpu'");
+    fails_cleanly(&["render", "--threads", "0"], "--threads must be at least 1");
+    fails_cleanly(&["render", "builtin:teapot"], "unknown built-in volume");
+    fails_cleanly(&["info", "missing.nii"], "missing.nii: no such file");
+    // An output folder that does not exist: the error names the file, nothing is left.
+    fails_cleanly(&["render", "--size", "8x8", "-o", "no/such/dir/x.png"], "x.png");
+}
