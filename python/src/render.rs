@@ -4,13 +4,13 @@
 //! CLI picks, step 1 voxel, no shading, DVR, black background, the core's default
 //! `RenderOptions`), so the same view gives the same pixels from Python and the CLI.
 
-use std::sync::Mutex;
+use std::sync::{Arc, Mutex, OnceLock};
 
 use pyo3::exceptions::{PyRuntimeError, PyTypeError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use volcast::options::{Assignment, Emptiness, Pipeline, SimdChoice};
-use volcast::{EngineKind, Lighting, Mode, RenderOptions, Renderer, Scene};
+use volcast::{EngineKind, Lighting, Mode, RenderOptions, Renderer, Scene, Volume, VoxelData};
 
 use crate::camera::PyCamera;
 use crate::errors;
@@ -18,9 +18,36 @@ use crate::image::{Background, PyImage};
 use crate::transfer;
 use crate::volume::PyVolume;
 
-/// The engine used when none is named: the core's default, as the CLI uses it.
+/// The engine used when none is named: the streaming engine when this build of the core
+/// renders with it, else the core's default (`RenderOptions::default()`, which the CLI
+/// uses). Decided once, by rendering a 4³ volume at 16×16.
 pub fn default_engine() -> EngineKind {
-    RenderOptions::default().engine
+    static ENGINE: OnceLock<EngineKind> = OnceLock::new();
+    *ENGINE.get_or_init(|| {
+        let probe = || -> Result<(), volcast::VolcastError> {
+            let v = Arc::new(Volume::new([4, 4, 4], VoxelData::U8((0..64).collect()))?);
+            let cam = volcast::Camera::orbit(&v, &Default::default(), 16, 16)?;
+            let scene = Scene::new(v, volcast::presets::preset("grayscale")?);
+            let options = RenderOptions {
+                engine: EngineKind::Streaming,
+                threads: Some(1),
+                ..RenderOptions::default()
+            };
+            Renderer::new().render(&scene, &cam, &options).map(|_| ())
+        };
+        match probe() {
+            Ok(()) => EngineKind::Streaming,
+            Err(_) => RenderOptions::default().engine,
+        }
+    })
+}
+
+/// `RenderOptions::default()` with the default engine.
+pub fn default_options() -> RenderOptions {
+    RenderOptions {
+        engine: default_engine(),
+        ..RenderOptions::default()
+    }
 }
 
 /// Engine keyword arguments and the `RenderOptions` field each sets.
@@ -359,7 +386,7 @@ impl PyRenderer {
     ) -> PyResult<PyRenderer> {
         Ok(PyRenderer {
             inner: Mutex::new(Renderer::new()),
-            base: options_from(&RenderOptions::default(), engine, threads, options)?,
+            base: options_from(&default_options(), engine, threads, options)?,
         })
     }
 

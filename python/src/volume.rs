@@ -160,21 +160,41 @@ fn triple(name: &str, v: &Bound<'_, PyAny>) -> PyResult<[f64; 3]> {
     Ok([t[0], t[1], t[2]])
 }
 
+/// A 3×3 matrix given as rows (numpy's `m[row][col]`); returns its columns, the world
+/// directions of the x, y and z index axes.
+fn direction_columns(m: &Bound<'_, PyAny>) -> PyResult<[[f64; 3]; 3]> {
+    let rows: Vec<Vec<f64>> = m
+        .extract()
+        .map_err(|_| PyTypeError::new_err("direction must be a 3x3 matrix of numbers"))?;
+    if rows.len() != 3 || rows.iter().any(|r| r.len() != 3) {
+        return Err(errors::value("direction must be a 3x3 matrix"));
+    }
+    let mut cols = [[0.0; 3]; 3];
+    for (r, row) in rows.iter().enumerate() {
+        for (c, v) in row.iter().enumerate() {
+            cols[c][r] = *v;
+        }
+    }
+    Ok(cols)
+}
+
 #[pymethods]
 impl PyVolume {
     /// Makes a volume from a 3-D numpy array (see the stub for the full contract).
     #[staticmethod]
-    #[pyo3(signature = (array, spacing = None, origin = None, axes = "zyx"))]
+    #[pyo3(signature = (array, spacing = None, origin = None, axes = "zyx", direction = None))]
     fn from_numpy(
         py: Python<'_>,
         array: &Bound<'_, PyAny>,
         spacing: Option<&Bound<'_, PyAny>>,
         origin: Option<&Bound<'_, PyAny>>,
         axes: &str,
+        direction: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<PyVolume> {
         let pos = axis_positions(axes)?;
         let spacing = spacing.map(|s| triple("spacing", s)).transpose()?;
         let origin = origin.map(|s| triple("origin", s)).transpose()?;
+        let direction = direction.map(direction_columns).transpose()?;
         let arr = normalise(py, array)?;
         let name: String = arr.getattr("dtype")?.getattr("name")?.extract()?;
         let (dims, data) = match name.as_str() {
@@ -190,6 +210,9 @@ impl PyVolume {
         }
         if let Some(o) = origin {
             v = v.with_origin(o).map_err(errors::core)?;
+        }
+        if let Some(d) = direction {
+            v = v.with_direction(d).map_err(errors::core)?;
         }
         Ok(PyVolume::new(v, "grayscale", "numpy"))
     }
@@ -238,6 +261,16 @@ impl PyVolume {
     fn origin(&self) -> (f64, f64, f64) {
         let s = self.inner.origin();
         (s[0], s[1], s[2])
+    }
+    /// 3×3 rows; column c is the world direction of index axis c (x, y, z).
+    #[getter]
+    fn direction(&self) -> [[f64; 3]; 3] {
+        let c = self.inner.direction().cols;
+        [
+            [c[0].x, c[1].x, c[2].x],
+            [c[0].y, c[1].y, c[2].y],
+            [c[0].z, c[1].z, c[2].z],
+        ]
     }
     /// numpy name of the voxel type: uint8, uint16, int16 or float32.
     #[getter]

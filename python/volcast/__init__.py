@@ -23,8 +23,37 @@ from ._volcast import (
     render,
 )
 
+
+
+def from_nibabel(image) -> Volume:
+    """A Volume from a nibabel image (NIfTI, ...), with the geometry ``volcast render``
+    gives the same file: the voxel array (``image.dataobj``, scaled when the header asks),
+    spacing from the affine's column lengths, and the affine converted from NIfTI's RAS
+    world to volcast's LPS world (x and y negated) as direction and origin.
+    """
+    import numpy as np
+
+    data = np.asanyarray(image.dataobj)
+    if data.ndim == 4 and data.shape[3] == 1:
+        data = data[..., 0]
+    affine = np.asarray(image.affine, dtype=np.float64)
+    lps = np.diag([-1.0, -1.0, 1.0]) @ affine[:3, :]
+    spacing = np.linalg.norm(lps[:, :3], axis=0)
+    if not np.all(np.isfinite(spacing)) or np.any(spacing <= 0):
+        raise ValueError(f"the image's affine has a degenerate axis: spacing {spacing}")
+    direction = lps[:, :3] / spacing
+    return Volume.from_numpy(
+        data,
+        spacing=tuple(spacing),
+        origin=tuple(lps[:, 3]),
+        axes="xyz",
+        direction=direction.tolist(),
+    )
+
+
 __all__ = [
     "DEFAULT_ENGINE",
+    "from_nibabel",
     "Camera",
     "Image",
     "Renderer",

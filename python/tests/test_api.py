@@ -1,0 +1,108 @@
+"""The rest of the API: transfer functions, cameras, images, the Renderer."""
+
+import time
+
+import numpy as np
+import pytest
+
+import volcast
+
+
+@pytest.fixture(scope="module")
+def vol():
+    return volcast.load("builtin:shepp-logan:32")
+
+
+def test_presets_and_points():
+    names = [n for n, _ in volcast.presets()]
+    assert "grayscale" in names and "shepp-logan" in names
+    g = volcast.TransferFunction.preset("grayscale")
+    assert g.domain == "relative" and g.points[-1] == (1.0, 1.0, 1.0, 1.0, 1.0)
+    assert g.evaluate(0.5, (0.0, 1.0)) == (0.5, 0.5, 0.5, 0.5)
+    same = volcast.TransferFunction.from_points(np.array(g.points), domain="relative", name="grayscale")
+    assert same == g
+    assert volcast.TransferFunction.from_json(g.to_json()) == g
+    assert volcast.TransferFunction.load("grayscale") == g
+
+
+def test_defaults_pick_the_clis_preset(vol):
+    assert vol.default_tf == "shepp-logan"
+    a = volcast.render(vol, size=(24, 24), engine="reference")
+    b = volcast.render(vol, size=(24, 24), engine="reference", tf="shepp-logan")
+    np.testing.assert_array_equal(a.to_float(), b.to_float())
+    assert volcast.Volume.from_numpy(np.zeros((2, 2, 2), np.uint8)).default_tf == "grayscale"
+
+
+def test_look_at_equals_the_orbit_it_resolves_to(vol):
+    orbit = volcast.Camera.orbit(azimuth=25, elevation=-10, zoom=1.3)
+    r = orbit.resolved(vol, (32, 32))
+    eye = np.array(r["eye"])
+    target = eye + np.array(r["forward"]) * np.linalg.norm(eye)
+    look = volcast.Camera.look_at(tuple(eye), tuple(target), up=r["up"], fov=30)
+    a = volcast.render(vol, orbit, size=(32, 32), engine="reference").to_float()
+    b = volcast.render(vol, look, size=(32, 32), engine="reference").to_float()
+    np.testing.assert_allclose(a, b, atol=1e-5)
+
+
+def test_image_outputs(vol):
+    img = volcast.render(vol, size=(20, 10), engine="reference")
+    assert img.size == (20, 10) and img.width == 20 and img.height == 10
+    rgba = img.to_numpy()
+    assert rgba.shape == (10, 20, 4) and rgba.dtype == np.uint8
+    assert (rgba[..., 3] == 255).all(), "over the default black background"
+    assert img.background == (0.0, 0.0, 0.0)
+    f = img.to_float()
+    assert f.shape == (10, 20, 4) and f.dtype == np.float32
+    # Over black, colour is the premultiplied colour quantised.
+    np.testing.assert_array_equal(rgba[..., :3], np.round(np.clip(f[..., :3], 0, 1) * 255))
+    clear = img.to_numpy(background=None)
+    np.testing.assert_array_equal(clear[..., 3], np.round(np.clip(f[..., 3], 0, 1) * 255))
+    np.testing.assert_array_equal(np.asarray(img), rgba)
+    s = img.stats
+    assert s["width"] == 20 and s["engine"] == "reference" and s["frame_ms"] > 0
+
+
+def test_engines_agree_without_early_termination(vol):
+    # The fast engines skip empty space exactly (DESIGN.md §2): with early termination
+    # off their images equal the reference to rounding.
+    cam = volcast.Camera.orbit(azimuth=10, elevation=30)
+    ref = volcast.render(vol, cam, size=(32, 32), engine="reference").to_float()
+    for engine in ["conventional", "streaming"]:
+        img = volcast.render(vol, cam, size=(32, 32), engine=engine, early_termination=None)
+        np.testing.assert_allclose(img.to_float(), ref, atol=2e-3, err_msg=engine)
+
+
+def test_renderer_keeps_its_options(vol):
+    r = volcast.Renderer(engine="reference")
+    assert r.engine == "reference"
+    a = r.render(vol, size=(16, 16))
+    assert a.stats["engine"] == "reference"
+    b = r.render(vol, size=(16, 16), engine="streaming")
+    assert b.stats["engine"] == "streaming"
+    assert r.render(vol, size=(16, 16)).stats["engine"] == "reference"
+
+
+def test_renderer_second_view_is_measured(capsys):
+    """Measures (does not assert) that a Renderer renders a second view faster than the
+    first, which builds the octree and the volume layout."""
+    arr = np.fromfunction(
+        lambda z, y, x: ((x - 64) ** 2 + (y - 60) ** 2 + (z - 70) ** 2) < 45**2, (128, 128, 128)
+    ).astype(np.uint8) * 200
+    v = volcast.Volume.from_numpy(arr)
+    r = volcast.Renderer(engine=volcast.DEFAULT_ENGINE)
+    times = []
+    for az in (0, 40, 80):
+        t0 = time.perf_counter()
+        r.render(v, volcast.Camera.orbit(azimuth=az), size=(128, 128))
+        times.append((time.perf_counter() - t0) * 1e3)
+    fresh = []
+    for az in (40, 80):
+        t0 = time.perf_counter()
+        volcast.render(v, volcast.Camera.orbit(azimuth=az), size=(128, 128))
+        fresh.append((time.perf_counter() - t0) * 1e3)
+    with capsys.disabled():
+        print(
+            f"\n[measure] Renderer({volcast.DEFAULT_ENGINE}) 128^3 -> 128x128: first view "
+            f"{times[0]:.1f} ms, second {times[1]:.1f} ms, third {times[2]:.1f} ms; "
+            f"fresh render() calls {fresh[0]:.1f} / {fresh[1]:.1f} ms"
+        )

@@ -1,0 +1,27 @@
+#!/usr/bin/env bash
+# The Python bindings: lint the separate python/ crate (not part of the root workspace),
+# build and install the package, build the CLI the parity tests compare against, run pytest.
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+ROOT=$(pwd)
+PY=${PYTHON:-python3}
+if ! "$PY" -c "import maturin, numpy, pytest" 2>/dev/null && ! command -v maturin >/dev/null; then
+  echo "python suite: maturin, numpy and pytest are needed (.ci/install.d/python.sh installs them)" >&2
+  exit 1
+fi
+# One target folder for the CLI and the extension, so the core is compiled once per profile.
+export CARGO_TARGET_DIR=${CARGO_TARGET_DIR:-$ROOT/target}
+
+echo "-- python: cargo fmt --check, clippy"
+(cd python && cargo fmt --check && cargo clippy --all-targets -- -D warnings)
+
+echo "-- python: cargo build -p volcast-cli --release"
+cargo build -p volcast-cli --release
+export VOLCAST_BIN="$CARGO_TARGET_DIR/release/volcast"
+
+echo "-- python: pip install ./python"
+"$PY" -m pip install --quiet --no-build-isolation --force-reinstall --no-deps ./python
+
+echo "-- python: pytest"
+# Run from python/tests so that `import volcast` is the installed package.
+(cd python/tests && "$PY" -m pytest -q -p no:cacheprovider .)
