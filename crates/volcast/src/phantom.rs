@@ -36,27 +36,40 @@ fn unit_coord(i: usize, n: usize) -> f64 {
     (2 * i + 1) as f64 / n as f64 - 1.0
 }
 
+/// Density of the phantom at a point of the unit cube.
+fn shepp_logan_density(p: [f64; 3]) -> f64 {
+    let mut d = 0.0;
+    for e in &SHEPP_LOGAN {
+        let (s, c) = e.phi_deg.to_radians().sin_cos();
+        let x = p[0] - e.center[0];
+        let y = p[1] - e.center[1];
+        let z = p[2] - e.center[2];
+        let (xr, yr) = (c * x + s * y, -s * x + c * y);
+        let q = (xr / e.axes[0]).powi(2) + (yr / e.axes[1]).powi(2) + (z / e.axes[2]).powi(2);
+        if q <= 1.0 {
+            d += e.density;
+        }
+    }
+    d
+}
+
 /// The 3-D Shepp–Logan head phantom at `n³`, densities scaled to 0–255 (skull 255,
-/// brain 51, small features 76).
+/// brain 51, small features 76). Each voxel averages 2×2×2 point samples, so edges carry
+/// partial-volume values as a scanner's would, instead of aliasing stair steps.
 pub fn shepp_logan(n: usize) -> Volume {
+    let h = 0.5 / n as f64; // a quarter voxel in unit coordinates
     let mut data = Vec::with_capacity(n * n * n);
     for k in 0..n {
         for j in 0..n {
             for i in 0..n {
                 let p = [unit_coord(i, n), unit_coord(j, n), unit_coord(k, n)];
-                let mut d = 0.0;
-                for e in &SHEPP_LOGAN {
-                    let (s, c) = e.phi_deg.to_radians().sin_cos();
-                    let x = p[0] - e.center[0];
-                    let y = p[1] - e.center[1];
-                    let z = p[2] - e.center[2];
-                    let (xr, yr) = (c * x + s * y, -s * x + c * y);
-                    let q = (xr / e.axes[0]).powi(2) + (yr / e.axes[1]).powi(2) + (z / e.axes[2]).powi(2);
-                    if q <= 1.0 {
-                        d += e.density;
-                    }
+                let mut sum = 0.0;
+                for o in 0..8 {
+                    let off = |bit: usize| if o & bit != 0 { h } else { -h };
+                    sum += shepp_logan_density([p[0] + off(1), p[1] + off(2), p[2] + off(4)])
+                        .clamp(0.0, 1.0);
                 }
-                data.push((d.clamp(0.0, 1.0) * 255.0).round() as u8);
+                data.push((sum / 8.0 * 255.0).round() as u8);
             }
         }
     }
