@@ -5,10 +5,50 @@ use std::fs::File;
 use std::io::Read;
 use std::path::Path;
 
-use flate2::read::GzDecoder;
-use volcast::{Volume, VoxelData, VoxelType};
+use volcast::{VoxelData, VoxelType};
 
+use crate::format::{self, Geometry, Layout, SampleType};
 use crate::{IoError, LoadOptions, Loaded};
+
+/// Parses the sample-type names of Open SciVis file names and of the command line.
+pub fn parse_sample_type(s: &str) -> Option<SampleType> {
+    Some(match s.to_ascii_lowercase().as_str() {
+        "uint8" | "u8" | "uchar" => SampleType::U8,
+        "int8" | "i8" | "char" => SampleType::I8,
+        "uint16" | "u16" | "ushort" => SampleType::U16,
+        "int16" | "i16" | "short" => SampleType::I16,
+        "uint32" | "u32" | "uint" => SampleType::U32,
+        "int32" | "i32" | "int" => SampleType::I32,
+        "float32" | "f32" | "float" => SampleType::F32,
+        "float64" | "f64" | "double" => SampleType::F64,
+        _ => return None,
+    })
+}
+
+/// Dims and sample type from an Open SciVis file name (any of the eight types).
+pub fn parse_scivis_name_any(file_name: &str) -> Option<([usize; 3], SampleType)> {
+    let stem = file_name
+        .strip_suffix(".gz")
+        .unwrap_or(file_name)
+        .strip_suffix(".raw")?;
+    let mut parts = stem.rsplitn(3, '_');
+    let ty = parse_sample_type(parts.next()?)?;
+    let d: Vec<usize> = parts
+        .next()?
+        .split('x')
+        .map(|s| s.parse().ok())
+        .collect::<Option<_>>()?;
+    (d.len() == 3).then(|| ([d[0], d[1], d[2]], ty))
+}
+
+fn from_core(t: VoxelType) -> SampleType {
+    match t {
+        VoxelType::U8 => SampleType::U8,
+        VoxelType::U16 => SampleType::U16,
+        VoxelType::I16 => SampleType::I16,
+        VoxelType::F32 => SampleType::F32,
+    }
+}
 
 /// Dims and type from an Open SciVis file name, e.g. `engine_256x256x128_uint8.raw`.
 pub fn parse_scivis_name(file_name: &str) -> Option<([usize; 3], VoxelType)> {
@@ -29,7 +69,7 @@ pub fn parse_scivis_name(file_name: &str) -> Option<([usize; 3], VoxelType)> {
 /// Reads a raw volume.
 pub fn load_raw(path: &Path, options: &LoadOptions) -> Result<Loaded, IoError> {
     let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("");
-    let inferred = parse_scivis_name(name);
+    let inferred = parse_scivis_name_any(name);
     let dims = options.dims.or(inferred.map(|i| i.0)).ok_or_else(|| {
         IoError::invalid(
             path,
@@ -38,6 +78,7 @@ pub fn load_raw(path: &Path, options: &LoadOptions) -> Result<Loaded, IoError> {
     })?;
     let ty = options
         .voxel_type
+        .map(from_core)
         .or(inferred.map(|i| i.1))
         .ok_or_else(|| {
             IoError::invalid(
@@ -45,71 +86,62 @@ pub fn load_raw(path: &Path, options: &LoadOptions) -> Result<Loaded, IoError> {
                 "cannot tell the voxel type: pass --type uint8|uint16|int16|float32",
             )
         })?;
-    if dims.contains(&0) {
-        return Err(IoError::invalid(
-            path,
-            format!("dimensions {dims:?} contain a zero"),
-        ));
-    }
-    let count = dims
-        .iter()
-        .try_fold(1u64, |a, &d| a.checked_mul(d as u64))
-        .filter(|&c| c <= 1 << 36)
-        .ok_or_else(|| IoError::invalid(path, format!("dimensions {dims:?} are too large")))?;
-    let want = count * ty.size_bytes() as u64;
+    let layout = Layout {
+        dims,
+        ty,
+        big_endian: false,
+        rescale: None,
+    };
+    let want = layout.byte_len(path)?;
     let gz = name.ends_with(".gz");
-    let file = File::open(path).map_err(|e| IoError::os(path, e))?;
+    let file = File::open(path).map_err(|e| format::os_error(path, e))?;
+    let len = file.metadata().map_err(|e| IoError::os(path, e))?.len();
     let bytes = if gz {
-        let mut buf = Vec::new();
-        // Read at most one byte more than needed: enough to tell "too long" without
-        // letting a huge stream allocate without bound.
-        GzDecoder::new(file)
-            .take(want + 1)
-            .read_to_end(&mut buf)
-            .map_err(|e| IoError::invalid(path, format!("gzip stream is damaged: {e}")))?;
-        buf
+        format::gunzip_exact(
+            path,
+            std::io::BufReader::new(file),
+            len,
+            want,
+            "raw gzip data",
+        )?
     } else {
-        let len = file.metadata().map_err(|e| IoError::os(path, e))?.len();
         if len != want {
-            return Err(size_mismatch(path, dims, ty, want, len));
+            return Err(size_mismatch(path, dims, ty.name(), want, len));
         }
         let mut buf = Vec::with_capacity(want as usize);
         file.take(want)
             .read_to_end(&mut buf)
             .map_err(|e| IoError::os(path, e))?;
+        if buf.len() as u64 != want {
+            return Err(size_mismatch(path, dims, ty.name(), want, buf.len() as u64));
+        }
         buf
     };
-    if bytes.len() as u64 != want {
-        return Err(size_mismatch(path, dims, ty, want, bytes.len() as u64));
-    }
-    let data = decode_le(&bytes, ty);
-    let mut volume = Volume::new(dims, data).map_err(|e| IoError::invalid(path, e.to_string()))?;
-    if let Some(s) = options.spacing {
-        volume = volume
-            .with_spacing(s)
-            .map_err(|e| IoError::invalid(path, e.to_string()))?;
-    }
-    Ok(Loaded {
-        volume,
-        format: if gz {
-            "raw (gzip)".into()
-        } else {
-            "raw".into()
-        },
-        notes: vec![],
-        source: Some(path.to_path_buf()),
-    })
+    let orientation = "none in the file (identity)";
+    let fmt = match (gz, inferred.is_some() && options.dims.is_none()) {
+        (true, true) => "raw (gzip, Open SciVis name)",
+        (true, false) => "raw (gzip)",
+        (false, true) => "raw (Open SciVis name)",
+        (false, false) => "raw",
+    };
+    format::finish(
+        path,
+        &layout,
+        &bytes,
+        Geometry::default(),
+        fmt,
+        orientation,
+        vec![],
+        options,
+    )
 }
 
-fn size_mismatch(path: &Path, dims: [usize; 3], ty: VoxelType, want: u64, got: u64) -> IoError {
+fn size_mismatch(path: &Path, dims: [usize; 3], ty: &str, want: u64, got: u64) -> IoError {
     IoError::invalid(
         path,
         format!(
             "holds {got} bytes but {}x{}x{} {} needs {want}; check --dims and --type",
-            dims[0],
-            dims[1],
-            dims[2],
-            ty.name()
+            dims[0], dims[1], dims[2], ty
         ),
     )
 }

@@ -24,5 +24,130 @@ pub fn load_transfer_function(spec: &str) -> Result<TransferFunction, IoError> {
         ));
     }
     let text = std::fs::read_to_string(path).map_err(|e| IoError::os(path, e))?;
-    TransferFunction::from_json(&text).map_err(|e| IoError::invalid(path, e.to_string()))
+    parse_transfer_function(path, &text)
+}
+
+/// Parses volcast's own JSON form or a ParaView colour map / transfer function export.
+pub fn parse_transfer_function(path: &Path, text: &str) -> Result<TransferFunction, IoError> {
+    let value: serde_json::Value = serde_json::from_str(text)
+        .map_err(|e| IoError::invalid(path, format!("not valid JSON: {e}")))?;
+    let paraview = value.is_array() || value.get("RGBPoints").is_some();
+    if paraview {
+        from_paraview(path, &value)
+    } else {
+        TransferFunction::from_json(text).map_err(|e| IoError::invalid(path, e.to_string()))
+    }
+}
+
+fn numbers(path: &Path, v: &serde_json::Value, key: &str) -> Result<Option<Vec<f64>>, IoError> {
+    match v.get(key) {
+        None | Some(serde_json::Value::Null) => Ok(None),
+        Some(serde_json::Value::Array(a)) => a
+            .iter()
+            .map(|x| x.as_f64())
+            .collect::<Option<Vec<f64>>>()
+            .map(Some)
+            .ok_or_else(|| {
+                IoError::invalid(
+                    path,
+                    format!("ParaView {key} holds something other than numbers"),
+                )
+            }),
+        Some(_) => Err(IoError::invalid(
+            path,
+            format!("ParaView {key} is not an array"),
+        )),
+    }
+}
+
+/// Piecewise-linear interpolation in sorted `(x, y...)` nodes; constant beyond the ends.
+fn interp<const N: usize>(nodes: &[(f64, [f64; N])], x: f64) -> [f64; N] {
+    if x <= nodes[0].0 {
+        return nodes[0].1;
+    }
+    for w in nodes.windows(2) {
+        let ((x0, a), (x1, b)) = (w[0], w[1]);
+        if x <= x1 {
+            let t = if x1 > x0 { (x - x0) / (x1 - x0) } else { 1.0 };
+            let mut out = [0.0; N];
+            for i in 0..N {
+                out[i] = a[i] + t * (b[i] - a[i]);
+            }
+            return out;
+        }
+    }
+    nodes[nodes.len() - 1].1
+}
+
+/// ParaView's JSON export (`File > Export` of a colour map or "Save as preset"): an array of
+/// presets (the first is used) or one object, with `RGBPoints` `[x, r, g, b, ...]` and
+/// optionally `Points` `[x, opacity, midpoint, sharpness, ...]`. Colour and opacity nodes
+/// are merged at the union of their positions (Domain::Absolute); colours interpolate
+/// linearly in RGB. Without `Points` the opacity ramps linearly from 0 to 1 over the
+/// colour range. Midpoint/sharpness other than 0.5/0 are not modelled.
+pub fn from_paraview(path: &Path, value: &serde_json::Value) -> Result<TransferFunction, IoError> {
+    let preset = match value {
+        serde_json::Value::Array(a) => {
+            a.iter()
+                .find(|p| p.get("RGBPoints").is_some())
+                .ok_or_else(|| {
+                    IoError::invalid(path, "ParaView preset list has no entry with RGBPoints")
+                })?
+        }
+        v => v,
+    };
+    let rgb = numbers(path, preset, "RGBPoints")?
+        .ok_or_else(|| IoError::invalid(path, "ParaView preset has no RGBPoints"))?;
+    if rgb.is_empty() || rgb.len() % 4 != 0 {
+        return Err(IoError::invalid(
+            path,
+            format!(
+                "ParaView RGBPoints has {} numbers, not a positive multiple of 4",
+                rgb.len()
+            ),
+        ));
+    }
+    let mut colours: Vec<(f64, [f64; 3])> = rgb
+        .chunks_exact(4)
+        .map(|c| (c[0], [c[1], c[2], c[3]]))
+        .collect();
+    colours.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let opacity: Vec<(f64, [f64; 1])> = match numbers(path, preset, "Points")? {
+        Some(p) => {
+            if p.is_empty() || p.len() % 4 != 0 {
+                return Err(IoError::invalid(
+                    path,
+                    format!("ParaView Points has {} numbers, not a positive multiple of 4 (x, opacity, midpoint, sharpness)", p.len()),
+                ));
+            }
+            let mut o: Vec<(f64, [f64; 1])> = p.chunks_exact(4).map(|c| (c[0], [c[1]])).collect();
+            o.sort_by(|a, b| a.0.total_cmp(&b.0));
+            o
+        }
+        None => {
+            let (lo, hi) = (colours[0].0, colours[colours.len() - 1].0);
+            vec![(lo, [0.0]), (hi, [1.0])]
+        }
+    };
+    let mut xs: Vec<f64> = colours
+        .iter()
+        .map(|c| c.0)
+        .chain(opacity.iter().map(|o| o.0))
+        .collect();
+    xs.sort_by(f64::total_cmp);
+    xs.dedup();
+    let points: Vec<[f64; 5]> = xs
+        .iter()
+        .map(|&x| {
+            let c = interp(&colours, x);
+            let a = interp(&opacity, x)[0];
+            [x, c[0], c[1], c[2], a]
+        })
+        .collect();
+    let name = preset
+        .get("Name")
+        .and_then(|n| n.as_str())
+        .unwrap_or("ParaView");
+    TransferFunction::new(name, volcast::transfer::Domain::Absolute, points)
+        .map_err(|e| IoError::invalid(path, format!("ParaView transfer function: {e}")))
 }

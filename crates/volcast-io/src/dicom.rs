@@ -1,0 +1,563 @@
+//! DICOM series with `dicom-object`: a directory or a list of files, grouped by
+//! SeriesInstanceUID, sorted by ImagePositionPatient along the slice normal (never by file
+//! name), rescale slope and intercept applied, slice spacing from the positions, gaps and
+//! mixed series reported. Native (uncompressed) pixel data; encapsulated transfer syntaxes
+//! (JPEG, JPEG 2000, RLE…) are refused with their name.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use dicom_core::value::{PrimitiveValue, Value};
+use dicom_dictionary_std::tags;
+use dicom_object::{DefaultDicomObject, OpenFileOptions};
+
+use crate::format::{self, Geometry, Layout, SampleType, VolumeFormat};
+use crate::nrrd::has_ext;
+use crate::{IoError, LoadOptions, Loaded};
+
+pub struct Dicom;
+
+impl VolumeFormat for Dicom {
+    fn name(&self) -> &'static str {
+        "DICOM"
+    }
+    fn detect(&self, path: &Path, head: &[u8]) -> bool {
+        is_dicom_head(head) || has_ext(path, &["dcm", "dicom"])
+    }
+    fn load(&self, path: &Path, options: &LoadOptions) -> Result<Loaded, IoError> {
+        from_files(path, &[path.to_path_buf()], options)
+    }
+}
+
+pub fn is_dicom_head(head: &[u8]) -> bool {
+    head.len() >= 132 && &head[128..132] == b"DICM"
+}
+
+/// One image (or multi-frame image) of a series.
+struct Slice {
+    path: PathBuf,
+    series: String,
+    description: String,
+    rows: usize,
+    cols: usize,
+    frames: usize,
+    ipp: Option<[f64; 3]>,
+    iop: Option<[f64; 6]>,
+    pixel_spacing: Option<[f64; 2]>,
+    slice_step: Option<f64>,
+    instance: Option<i64>,
+    ty: SampleType,
+    rescale: (f64, f64),
+    /// Little-endian samples, `rows × cols × frames` of them.
+    bytes: Vec<u8>,
+}
+
+fn derr(path: &Path, m: impl Into<String>) -> IoError {
+    IoError::invalid(path, m)
+}
+
+fn text(obj: &DefaultDicomObject, tag: dicom_core::Tag) -> Option<String> {
+    let e = obj.element_opt(tag).ok()??;
+    e.to_str()
+        .ok()
+        .map(|s| s.trim().trim_end_matches('\0').to_string())
+}
+
+fn floats(obj: &DefaultDicomObject, tag: dicom_core::Tag) -> Option<Vec<f64>> {
+    let e = obj.element_opt(tag).ok()??;
+    e.to_multi_float64()
+        .ok()
+        .filter(|v| v.iter().all(|x| x.is_finite()))
+}
+
+fn int(obj: &DefaultDicomObject, tag: dicom_core::Tag) -> Option<i64> {
+    let e = obj.element_opt(tag).ok()??;
+    e.to_int::<i64>().ok()
+}
+
+fn slice_from_object(path: &Path, obj: DefaultDicomObject) -> Result<Slice, IoError> {
+    let ts = obj
+        .meta()
+        .transfer_syntax()
+        .trim_end_matches('\0')
+        .to_string();
+    let need = |tag, name: &str| {
+        int(&obj, tag).ok_or_else(|| derr(path, format!("DICOM image has no {name}")))
+    };
+    if obj.element_opt(tags::PIXEL_DATA).ok().flatten().is_none() {
+        return Err(derr(path, "DICOM file holds no image (no PixelData)"));
+    }
+    let rows = need(tags::ROWS, "Rows")?;
+    let cols = need(tags::COLUMNS, "Columns")?;
+    let bits = need(tags::BITS_ALLOCATED, "BitsAllocated")?;
+    let stored = int(&obj, tags::BITS_STORED).unwrap_or(bits);
+    let signed = int(&obj, tags::PIXEL_REPRESENTATION).unwrap_or(0) == 1;
+    let spp = int(&obj, tags::SAMPLES_PER_PIXEL).unwrap_or(1);
+    let frames = text(&obj, tags::NUMBER_OF_FRAMES)
+        .and_then(|s| s.parse::<i64>().ok())
+        .unwrap_or(1);
+    if spp != 1 {
+        return Err(derr(
+            path,
+            format!("DICOM image has {spp} samples per pixel; only greyscale is supported"),
+        ));
+    }
+    for (v, n) in [
+        (rows, "Rows"),
+        (cols, "Columns"),
+        (frames, "NumberOfFrames"),
+    ] {
+        if v <= 0 || v > 1 << 20 {
+            return Err(derr(path, format!("DICOM {n} = {v} is not a valid size")));
+        }
+    }
+    let ty = match (bits, signed) {
+        (8, false) => SampleType::U8,
+        (8, true) => SampleType::I8,
+        (16, false) => SampleType::U16,
+        (16, true) => SampleType::I16,
+        (32, false) => SampleType::U32,
+        (32, true) => SampleType::I32,
+        _ => {
+            return Err(derr(
+                path,
+                format!("DICOM BitsAllocated = {bits} is not supported (8, 16, 32 are)"),
+            ))
+        }
+    };
+    if !(1..=bits).contains(&stored) {
+        return Err(derr(
+            path,
+            format!("DICOM BitsStored = {stored} does not fit BitsAllocated = {bits}"),
+        ));
+    }
+    let (rows, cols, frames) = (rows as usize, cols as usize, frames as usize);
+    let n = rows * cols * frames;
+    let want = n * ty.size();
+    let pixel = obj
+        .element(tags::PIXEL_DATA)
+        .map_err(|e| derr(path, format!("DICOM PixelData: {e}")))?;
+    let big_endian_ts = ts == "1.2.840.10008.1.2.2";
+    let mut bytes: Vec<u8> = match pixel.value() {
+        Value::Primitive(p) => match p {
+            PrimitiveValue::U8(v) => {
+                let mut b = v.to_vec();
+                if big_endian_ts && ty.size() > 1 {
+                    for c in b.chunks_exact_mut(ty.size()) {
+                        c.reverse();
+                    }
+                }
+                b
+            }
+            PrimitiveValue::U16(v) => v.iter().flat_map(|x| x.to_le_bytes()).collect(),
+            PrimitiveValue::I16(v) => v.iter().flat_map(|x| x.to_le_bytes()).collect(),
+            PrimitiveValue::U32(v) => v.iter().flat_map(|x| x.to_le_bytes()).collect(),
+            PrimitiveValue::I32(v) => v.iter().flat_map(|x| x.to_le_bytes()).collect(),
+            other => return Err(derr(path, format!("DICOM PixelData has unexpected values ({})", other.to_str().chars().take(20).collect::<String>()))),
+        },
+        Value::PixelSequence(_) => {
+            return Err(derr(
+                path,
+                format!("DICOM pixel data is compressed (transfer syntax {ts}); only uncompressed data is read: convert it first (e.g. gdcmconv --raw or dcmdjpeg)"),
+            ))
+        }
+        _ => return Err(derr(path, "DICOM PixelData is a sequence, not pixels")),
+    };
+    if bytes.len() < want {
+        return Err(derr(
+            path,
+            format!(
+                "DICOM PixelData is truncated: {} bytes, {rows}x{cols}x{frames} of {} need {want}",
+                bytes.len(),
+                ty.name()
+            ),
+        ));
+    }
+    bytes.truncate(want);
+    if stored < bits && ty.size() == 2 {
+        let mask: u16 = ((1u32 << stored) - 1) as u16;
+        let sign = 1u16 << (stored - 1);
+        for c in bytes.chunks_exact_mut(2) {
+            let mut v = u16::from_le_bytes([c[0], c[1]]) & mask;
+            if signed && v & sign != 0 {
+                v |= !mask;
+            }
+            c.copy_from_slice(&v.to_le_bytes());
+        }
+    }
+    let v3 = |tag| {
+        floats(&obj, tag)
+            .filter(|v| v.len() >= 3)
+            .map(|v| [v[0], v[1], v[2]])
+    };
+    let slope = floats(&obj, tags::RESCALE_SLOPE)
+        .and_then(|v| v.first().copied())
+        .unwrap_or(1.0);
+    let inter = floats(&obj, tags::RESCALE_INTERCEPT)
+        .and_then(|v| v.first().copied())
+        .unwrap_or(0.0);
+    Ok(Slice {
+        path: path.to_path_buf(),
+        series: text(&obj, tags::SERIES_INSTANCE_UID).unwrap_or_default(),
+        description: text(&obj, tags::SERIES_DESCRIPTION).unwrap_or_default(),
+        rows,
+        cols,
+        frames,
+        ipp: v3(tags::IMAGE_POSITION_PATIENT),
+        iop: floats(&obj, tags::IMAGE_ORIENTATION_PATIENT)
+            .filter(|v| v.len() >= 6)
+            .map(|v| [v[0], v[1], v[2], v[3], v[4], v[5]]),
+        pixel_spacing: floats(&obj, tags::PIXEL_SPACING)
+            .filter(|v| v.len() >= 2 && v[0] > 0.0 && v[1] > 0.0)
+            .map(|v| [v[0], v[1]]),
+        slice_step: floats(&obj, tags::SPACING_BETWEEN_SLICES)
+            .or(floats(&obj, tags::SLICE_THICKNESS))
+            .and_then(|v| v.first().copied())
+            .filter(|s| *s > 0.0),
+        instance: int(&obj, tags::INSTANCE_NUMBER),
+        ty,
+        rescale: (if slope == 0.0 { 1.0 } else { slope }, inter),
+        bytes,
+    })
+}
+
+fn read_slice(path: &Path) -> Result<Slice, IoError> {
+    let obj = OpenFileOptions::new()
+        .open_file(path)
+        .map_err(|e| derr(path, format!("not a readable DICOM file: {e}")))?;
+    slice_from_object(path, obj)
+}
+
+/// Reads one DICOM file held in memory (with or without the 128-byte preamble).
+pub fn from_bytes(path: &Path, bytes: &[u8], options: &LoadOptions) -> Result<Loaded, IoError> {
+    let body = if is_dicom_head(bytes) {
+        &bytes[128..]
+    } else {
+        bytes
+    };
+    let obj = OpenFileOptions::new()
+        .read_preamble(dicom_object::file::ReadPreamble::Never)
+        .from_reader(body)
+        .map_err(|e| derr(path, format!("not a readable DICOM file: {e}")))?;
+    let s = slice_from_object(path, obj)?;
+    assemble(path, vec![s], 0, options)
+}
+
+/// Reads the DICOM files among `files` as one series (`label` names it in errors).
+pub fn from_files(
+    label: &Path,
+    files: &[PathBuf],
+    options: &LoadOptions,
+) -> Result<Loaded, IoError> {
+    let mut slices = Vec::new();
+    let mut skipped = 0;
+    for f in files {
+        let mut head = [0u8; 132];
+        let is_dicom = std::fs::File::open(f)
+            .and_then(|mut h| std::io::Read::read_exact(&mut h, &mut head))
+            .is_ok()
+            && is_dicom_head(&head);
+        if !is_dicom && files.len() > 1 {
+            skipped += 1;
+            continue;
+        }
+        if !is_dicom && !has_ext(f, &["dcm", "dicom"]) {
+            return Err(derr(f, "not a DICOM file (no DICM marker at byte 128)"));
+        }
+        match read_slice(f) {
+            Ok(s) => slices.push(s),
+            // A non-image object (a DICOMDIR, a report) among the images is skipped.
+            Err(e) if files.len() > 1 && e.to_string().contains("no PixelData") => skipped += 1,
+            Err(e) => return Err(e),
+        }
+    }
+    if slices.is_empty() {
+        return Err(derr(
+            label,
+            format!("holds no DICOM images ({} files looked at)", files.len()),
+        ));
+    }
+    assemble(label, slices, skipped, options)
+}
+
+fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
+}
+fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+fn assemble(
+    label: &Path,
+    slices: Vec<Slice>,
+    skipped: usize,
+    options: &LoadOptions,
+) -> Result<Loaded, IoError> {
+    let mut notes = Vec::new();
+    if skipped > 0 {
+        notes.push(format!(
+            "{skipped} files that are not DICOM images were skipped"
+        ));
+    }
+    // Group by series.
+    let mut groups: BTreeMap<String, Vec<Slice>> = BTreeMap::new();
+    for s in slices {
+        groups.entry(s.series.clone()).or_default().push(s);
+    }
+    let mut slices = if groups.len() == 1 {
+        groups.into_values().next().expect("one group")
+    } else {
+        let list: Vec<String> = groups
+            .iter()
+            .enumerate()
+            .map(|(i, (uid, v))| {
+                format!(
+                    "{}: {uid} '{}' ({} images)",
+                    i + 1,
+                    v[0].description,
+                    v.len()
+                )
+            })
+            .collect();
+        let chosen = options.series.as_deref().and_then(|want| {
+            let by_index = want
+                .parse::<usize>()
+                .ok()
+                .filter(|&i| i >= 1 && i <= groups.len());
+            groups
+                .keys()
+                .enumerate()
+                .find(|(i, k)| Some(i + 1) == by_index || k.as_str() == want)
+                .map(|(_, k)| k.clone())
+        });
+        match chosen {
+            Some(k) => {
+                notes.push(format!("series {k} chosen of {}", groups.len()));
+                groups.remove(&k).expect("chosen key exists")
+            }
+            None => {
+                return Err(derr(
+                    label,
+                    format!(
+                        "holds {} DICOM series; choose one with --series (number or UID): {}",
+                        groups.len(),
+                        list.join("; ")
+                    ),
+                ))
+            }
+        }
+    };
+    let first = &slices[0];
+    let (rows, cols, ty) = (first.rows, first.cols, first.ty);
+    let (first_path, first_iop, first_ps, first_step) = (
+        first.path.clone(),
+        first.iop,
+        first.pixel_spacing,
+        first.slice_step,
+    );
+    for s in &slices[1..] {
+        if (s.rows, s.cols) != (rows, cols) {
+            return Err(derr(
+                label,
+                format!(
+                    "DICOM slices differ in size: {} is {}x{}, {} is {cols}x{rows}",
+                    s.path.display(),
+                    s.cols,
+                    s.rows,
+                    first.path.display()
+                ),
+            ));
+        }
+        if s.ty != ty {
+            return Err(derr(
+                label,
+                format!(
+                    "DICOM slices differ in pixel type: {} is {}, {} is {}",
+                    s.path.display(),
+                    s.ty.name(),
+                    first.path.display(),
+                    ty.name()
+                ),
+            ));
+        }
+    }
+    if slices.len() > 1 && slices.iter().any(|s| s.frames != 1) {
+        return Err(derr(
+            label,
+            "DICOM series mixes multi-frame images with other images",
+        ));
+    }
+    let frames = slices[0].frames;
+    let depth = slices.len() * frames;
+    let first_path = &first_path;
+    let mut geometry = Geometry::default();
+    if let Some(ps) = first_ps {
+        geometry.spacing[0] = ps[1];
+        geometry.spacing[1] = ps[0];
+    } else {
+        notes.push("no PixelSpacing: 1 mm assumed".into());
+    }
+    let orientation: String;
+    let all_pos = slices.iter().all(|s| s.ipp.is_some() && s.iop.is_some());
+    if all_pos {
+        let iop = first_iop.expect("checked");
+        let (r, c) = ([iop[0], iop[1], iop[2]], [iop[3], iop[4], iop[5]]);
+        let normal = cross(r, c);
+        let nl = dot(normal, normal).sqrt();
+        if nl.is_nan() || nl <= 1e-6 {
+            return Err(derr(
+                label,
+                format!(
+                    "DICOM ImageOrientationPatient {iop:?} of {} is degenerate",
+                    first_path.display()
+                ),
+            ));
+        }
+        let normal = normal.map(|x| x / nl);
+        for s in &slices[1..] {
+            let o = s.iop.expect("checked");
+            if o.iter().zip(iop.iter()).any(|(a, b)| (a - b).abs() > 1e-3) {
+                return Err(derr(
+                    label,
+                    format!("DICOM slices are not parallel: {} and {} have different ImageOrientationPatient", s.path.display(), first_path.display()),
+                ));
+            }
+        }
+        slices.sort_by(|a, b| {
+            dot(a.ipp.expect("checked"), normal).total_cmp(&dot(b.ipp.expect("checked"), normal))
+        });
+        let pos: Vec<f64> = slices
+            .iter()
+            .map(|s| dot(s.ipp.expect("checked"), normal))
+            .collect();
+        let steps: Vec<f64> = pos.windows(2).map(|w| w[1] - w[0]).collect();
+        for (i, st) in steps.iter().enumerate() {
+            if *st < 1e-4 {
+                return Err(derr(
+                    label,
+                    format!(
+                        "two DICOM slices at the same position {:.3} mm: {} and {} (mixed acquisitions in one series?)",
+                        pos[i], slices[i].path.display(), slices[i + 1].path.display()
+                    ),
+                ));
+            }
+        }
+        if !steps.is_empty() {
+            let mut sorted = steps.clone();
+            sorted.sort_by(f64::total_cmp);
+            let median = sorted[sorted.len() / 2];
+            geometry.spacing[2] = median;
+            let tol = 0.01 * median + 1e-3;
+            let odd: Vec<String> = steps
+                .iter()
+                .enumerate()
+                .filter(|(_, s)| (*s - median).abs() > tol)
+                .map(|(i, s)| format!("{:.3} mm between slices {} and {}", s, i + 1, i + 2))
+                .collect();
+            if !odd.is_empty() {
+                notes.push(format!(
+                    "warning: uneven slice spacing (gaps or overlaps), {} mm used throughout: {}",
+                    median,
+                    odd.iter().take(5).cloned().collect::<Vec<_>>().join(", ")
+                ));
+            }
+            // In-plane offsets of the positions (a tilted gantry) are not modelled.
+            let p0 = first_ipp(&slices);
+            let pl = slices.last().and_then(|s| s.ipp).expect("checked");
+            let d = [pl[0] - p0[0], pl[1] - p0[1], pl[2] - p0[2]];
+            let along = dot(d, normal);
+            let off = (dot(d, d) - along * along).max(0.0).sqrt();
+            if off > 0.01 * along.abs() + 1e-3 {
+                notes.push(format!("warning: slice positions drift {off:.3} mm sideways (gantry tilt); not corrected"));
+            }
+        } else if let Some(st) = first_step {
+            geometry.spacing[2] = st;
+        }
+        geometry.origin = first_ipp(&slices);
+        geometry.direction = Some([r, c, normal]);
+        orientation =
+            "ImageOrientationPatient; slices sorted by ImagePositionPatient along the normal (LPS)"
+                .into();
+    } else if slices.iter().all(|s| s.instance.is_some()) {
+        slices.sort_by_key(|s| s.instance);
+        notes.push("warning: no ImagePositionPatient/ImageOrientationPatient: slices sorted by InstanceNumber, orientation unknown".into());
+        geometry.spacing[2] = first_step.unwrap_or(1.0);
+        orientation = "unknown (identity)".into();
+    } else if slices.len() == 1 {
+        geometry.spacing[2] = first_step.unwrap_or(1.0);
+        orientation = "unknown (identity)".into();
+    } else {
+        return Err(derr(label, "DICOM slices have neither ImagePositionPatient nor InstanceNumber: their order is unknown"));
+    }
+    if frames > 1 {
+        notes.push(format!("multi-frame DICOM: {frames} frames stacked, spacing from SpacingBetweenSlices/SliceThickness"));
+        geometry.spacing[2] = first_step.unwrap_or(1.0);
+    }
+    let count = rows.checked_mul(cols).and_then(|x| x.checked_mul(depth));
+    format::voxel_count(label, [cols, rows, depth])?;
+    let _ = count;
+    let rescale = slices[0].rescale;
+    let same_rescale = slices.iter().all(|s| s.rescale == rescale);
+    let n_slices = slices.len();
+    let fmt = if n_slices > 1 {
+        format!("DICOM series ({n_slices} images)")
+    } else {
+        "DICOM".to_string()
+    };
+    if same_rescale {
+        let mut bytes = Vec::with_capacity(rows * cols * depth * ty.size());
+        for s in &slices {
+            bytes.extend_from_slice(&s.bytes);
+        }
+        drop(slices);
+        let layout = Layout {
+            dims: [cols, rows, depth],
+            ty,
+            big_endian: false,
+            rescale: Some(rescale),
+        };
+        return format::finish(
+            label,
+            &layout,
+            &bytes,
+            geometry,
+            &fmt,
+            &orientation,
+            notes,
+            options,
+        );
+    }
+    // Different rescales per slice: apply each, store float32.
+    let mut vals = Vec::with_capacity(rows * cols * depth);
+    for s in &slices {
+        let mut n = Vec::new();
+        match format::convert(&s.bytes, ty, false, Some(s.rescale), &mut n) {
+            volcast::VoxelData::U8(v) => vals.extend(v.iter().map(|&x| x as f32)),
+            volcast::VoxelData::U16(v) => vals.extend(v.iter().map(|&x| x as f32)),
+            volcast::VoxelData::I16(v) => vals.extend(v.iter().map(|&x| x as f32)),
+            volcast::VoxelData::F32(v) => vals.extend(v),
+        }
+    }
+    notes.push(
+        "rescale slope/intercept differ between slices: each applied, stored as float32".into(),
+    );
+    format::build_volume(
+        label,
+        [cols, rows, depth],
+        volcast::VoxelData::F32(vals),
+        geometry,
+        &fmt,
+        &orientation,
+        ty.name(),
+        notes,
+        options,
+    )
+}
+
+fn first_ipp(slices: &[Slice]) -> [f64; 3] {
+    slices[0].ipp.unwrap_or([0.0; 3])
+}
