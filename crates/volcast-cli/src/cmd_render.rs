@@ -25,8 +25,12 @@ pub struct RenderArgs {
     pub camera: CameraArgs,
     /// Transfer function: a preset name (`volcast tf list`) or a JSON file.
     /// Default: the preset named after the file (foot, engine, …), else grayscale.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "window")]
     pub tf: Option<String>,
+    /// Grayscale window CENTER,WIDTH in data units (e.g. 40,400 for CT soft tissue),
+    /// for quick looks; replaces --tf.
+    #[arg(long, value_name = "C,W", allow_hyphen_values = true)]
+    pub window: Option<String>,
     /// Distance between samples, in voxels (of the smallest spacing).
     #[arg(long, default_value_t = 1.0)]
     pub step: f64,
@@ -73,10 +77,15 @@ pub fn prepare(a: &RenderArgs) -> Result<Job> {
     }
     let background = parse_color(&a.background)?;
     let options = a.engine.options()?;
-    let tf_spec =
-        a.tf.clone()
-            .unwrap_or_else(|| default_tf_for(&input).to_string());
-    let tf = volcast_io::load_transfer_function(&tf_spec)?;
+    let tf = match &a.window {
+        Some(w) => parse_window(w)?,
+        None => {
+            let spec =
+                a.tf.clone()
+                    .unwrap_or_else(|| default_tf_for(&input).to_string());
+            volcast_io::load_transfer_function(&spec)?
+        }
+    };
     let loaded = a.volume.load(&input)?;
     let volume = Arc::new(loaded.volume);
     let camera = Camera::orbit(&volume, &orbit, w, h)?;
@@ -90,6 +99,16 @@ pub fn prepare(a: &RenderArgs) -> Result<Job> {
         options,
         background,
     })
+}
+
+fn parse_window(s: &str) -> Result<volcast::TransferFunction> {
+    let parsed = s
+        .split_once(',')
+        .and_then(|(c, w)| Some((c.trim().parse::<f64>().ok()?, w.trim().parse::<f64>().ok()?)));
+    let Some((c, w)) = parsed else {
+        bail!("--window '{s}' must be CENTER,WIDTH, e.g. 40,400");
+    };
+    volcast::presets::window(c, w).with_context(|| format!("--window '{s}'"))
 }
 
 /// A progress bar that appears only on a terminal and only once a render takes longer

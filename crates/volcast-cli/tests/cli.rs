@@ -30,14 +30,24 @@ fn png_pixels(path: &Path) -> Vec<u8> {
 fn default_render_writes_a_non_uniform_png() {
     let dir = tempfile::tempdir().unwrap();
     let out = volcast(&["render", "--size", "96x80"], dir.path());
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(stdout.contains("volcast.png"), "says where it wrote: {stdout}");
+    assert!(
+        stdout.contains("volcast.png"),
+        "says where it wrote: {stdout}"
+    );
     let (w, h, px) = volcast_io::read_png_rgba8(&dir.path().join("volcast.png")).unwrap();
     assert_eq!((w, h), (96, 80));
     let first = &px[0..4];
     let distinct = px.chunks_exact(4).filter(|p| p != &first).count();
-    assert!(distinct > 500, "image is nearly uniform: {distinct} pixels differ");
+    assert!(
+        distinct > 500,
+        "image is nearly uniform: {distinct} pixels differ"
+    );
 }
 
 #[test]
@@ -64,7 +74,10 @@ fn render_is_deterministic_and_honours_flags() {
     b.extend(["-o", "b.png", "--threads", "1"]);
     assert!(volcast(&a, dir.path()).status.success());
     assert!(volcast(&b, dir.path()).status.success());
-    assert_eq!(png_pixels(&dir.path().join("a.png")), png_pixels(&dir.path().join("b.png")));
+    assert_eq!(
+        png_pixels(&dir.path().join("a.png")),
+        png_pixels(&dir.path().join("b.png"))
+    );
     let cmp = volcast(&["compare", "a.png", "b.png"], dir.path());
     assert!(String::from_utf8_lossy(&cmp.stdout).contains("max_channel_error 0"));
 }
@@ -74,7 +87,11 @@ fn info_reports_the_engine_dataset() {
     let Some(data) = shared_data() else { return };
     let path = data.join("paper/engine_256x256x128_uint8.raw");
     let out = volcast(&["info", path.to_str().unwrap()], Path::new("."));
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(text.contains("256x256x128"), "{text}");
     assert!(text.contains("uint8"), "{text}");
@@ -91,7 +108,10 @@ fn fails_cleanly(args: &[&str], needle: &str) {
     let out = volcast(args, dir.path());
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
-    assert!(err.contains(needle), "{args:?}: expected '{needle}' in: {err}");
+    assert!(
+        err.contains(needle),
+        "{args:?}: expected '{needle}' in: {err}"
+    );
     assert!(!err.contains("panicked"), "{err}");
     let left: Vec<_> = std::fs::read_dir(dir.path())
         .unwrap()
@@ -104,7 +124,10 @@ fn fails_cleanly(args: &[&str], needle: &str) {
 #[test]
 fn bad_input_is_refused_with_exit_code_2() {
     fails_cleanly(&["render", "missing.raw"], "missing.raw: no such file");
-    fails_cleanly(&["render", "short_4x4x4_uint8.raw"], "holds 10 bytes but 4x4x4 uint8 needs 64");
+    fails_cleanly(
+        &["render", "short_4x4x4_uint8.raw"],
+        "holds 10 bytes but 4x4x4 uint8 needs 64",
+    );
     fails_cleanly(
         &["render", "short_4x4x4_uint8.raw", "--type", "complex"],
         "--type 'complex' is unknown",
@@ -118,9 +141,20 @@ fn bad_input_is_refused_with_exit_code_2() {
     fails_cleanly(&["render", "--step", "0"], "--step 0");
     fails_cleanly(&["render", "--mode", "xray"], "--mode 'xray'");
     fails_cleanly(&["render", "--engine", "gpu"], "--engine 'gpu'");
-    fails_cleanly(&["render", "--threads", "0"], "--threads must be at least 1");
+    fails_cleanly(
+        &["render", "--threads", "0"],
+        "--threads must be at least 1",
+    );
     fails_cleanly(&["render", "builtin:teapot"], "unknown built-in volume");
+    fails_cleanly(
+        &["render", "--window", "40"],
+        "--window '40' must be CENTER,WIDTH",
+    );
+    fails_cleanly(&["render", "--window", "40,-5"], "width positive");
     fails_cleanly(&["info", "missing.nii"], "missing.nii: no such file");
     // An output folder that does not exist: the error names the file, nothing is left.
-    fails_cleanly(&["render", "--size", "8x8", "-o", "no/such/dir/x.png"], "x.png");
+    fails_cleanly(
+        &["render", "--size", "8x8", "-o", "no/such/dir/x.png"],
+        "x.png",
+    );
 }

@@ -85,7 +85,90 @@ const PRESETS: &[Preset] = &[
             [255.0, 1.0, 0.3, 0.1, 0.6],
         ],
     },
+    Preset {
+        name: "ct-bone",
+        about: "CT in Hounsfield units: bone",
+        domain: Domain::Absolute,
+        points: &[
+            [-1024.0, 0.0, 0.0, 0.0, 0.0],
+            [150.0, 0.0, 0.0, 0.0, 0.0],
+            [300.0, 0.9, 0.8, 0.65, 0.15],
+            [700.0, 1.0, 0.95, 0.85, 0.7],
+            [3000.0, 1.0, 1.0, 1.0, 0.9],
+        ],
+    },
+    Preset {
+        name: "ct-skin-bone",
+        about: "CT in Hounsfield units: translucent skin over bone",
+        domain: Domain::Absolute,
+        points: &[
+            [-1024.0, 0.0, 0.0, 0.0, 0.0],
+            [-600.0, 0.0, 0.0, 0.0, 0.0],
+            [-400.0, 0.85, 0.55, 0.45, 0.04],
+            [-100.0, 0.85, 0.55, 0.45, 0.04],
+            [100.0, 0.85, 0.55, 0.45, 0.0],
+            [250.0, 0.9, 0.85, 0.75, 0.0],
+            [400.0, 0.95, 0.92, 0.85, 0.5],
+            [3000.0, 1.0, 1.0, 1.0, 0.9],
+        ],
+    },
+    Preset {
+        name: "ct-angio",
+        about: "CT angiography in Hounsfield units: contrast-filled vessels",
+        domain: Domain::Absolute,
+        points: &[
+            [-1024.0, 0.0, 0.0, 0.0, 0.0],
+            [120.0, 0.0, 0.0, 0.0, 0.0],
+            [200.0, 0.8, 0.15, 0.1, 0.3],
+            [400.0, 1.0, 0.6, 0.5, 0.7],
+            [1000.0, 1.0, 0.95, 0.9, 0.9],
+            [3000.0, 1.0, 1.0, 1.0, 0.9],
+        ],
+    },
+    Preset {
+        name: "ct-lung",
+        about: "CT in Hounsfield units: lung parenchyma and airways",
+        domain: Domain::Absolute,
+        points: &[
+            [-1024.0, 0.0, 0.0, 0.0, 0.0],
+            [-950.0, 0.0, 0.0, 0.0, 0.0],
+            [-850.0, 0.9, 0.5, 0.5, 0.03],
+            [-500.0, 0.9, 0.6, 0.6, 0.03],
+            [-400.0, 0.0, 0.0, 0.0, 0.0],
+            [3000.0, 0.0, 0.0, 0.0, 0.0],
+        ],
+    },
+    Preset {
+        name: "mr-default",
+        about: "MR (any scale): dark background hidden, tissue in soft greys",
+        domain: Domain::Relative,
+        points: &[
+            [0.0, 0.0, 0.0, 0.0, 0.0],
+            [0.08, 0.0, 0.0, 0.0, 0.0],
+            [0.25, 0.75, 0.7, 0.65, 0.02],
+            [0.6, 0.95, 0.9, 0.85, 0.1],
+            [1.0, 1.0, 1.0, 1.0, 0.4],
+        ],
+    },
 ];
+
+/// A grayscale window for quick looks (`--window C,W`): black and transparent below
+/// `center − width/2`, white with full opacity above `center + width/2`, linear between.
+pub fn window(center: f64, width: f64) -> Result<TransferFunction, VolcastError> {
+    if !(center.is_finite() && width.is_finite() && width > 0.0) {
+        return Err(VolcastError::InvalidTransferFunction(format!(
+            "window centre {center} and width {width} must be finite, the width positive"
+        )));
+    }
+    TransferFunction::new(
+        &format!("window {center},{width}"),
+        Domain::Absolute,
+        vec![
+            [center - width / 2.0, 0.0, 0.0, 0.0, 0.0],
+            [center + width / 2.0, 1.0, 1.0, 1.0, 1.0],
+        ],
+    )
+}
 
 /// Looks up a preset by name.
 pub fn preset(name: &str) -> Result<TransferFunction, VolcastError> {
@@ -109,5 +192,14 @@ mod tests {
             super::preset(name).unwrap();
         }
         assert!(super::preset("nope").is_err());
+    }
+
+    #[test]
+    fn window_ramps_from_black_to_white() {
+        let tf = super::window(40.0, 400.0).unwrap();
+        assert_eq!(tf.evaluate(-160.0, (0.0, 1.0)), [0.0; 4]);
+        assert_eq!(tf.evaluate(40.0, (0.0, 1.0)), [0.5; 4]);
+        assert_eq!(tf.evaluate(240.0, (0.0, 1.0)), [1.0; 4]);
+        assert!(super::window(0.0, 0.0).is_err());
     }
 }
