@@ -7,7 +7,7 @@ use crate::camera::Camera;
 use crate::classify::ClassificationTable;
 use crate::engine;
 use crate::frame::Frame;
-use crate::kernel::KernelContext;
+use crate::kernel::{KernelContext, VolumeLayout};
 use crate::octree::{MinMaxOctree, Occupancy};
 use crate::options::{Emptiness, EngineKind, RenderOptions};
 use crate::scene::{Mode, Scene};
@@ -51,6 +51,7 @@ pub struct Renderer {
     progress: Option<ProgressFn>,
     trees: Vec<(usize, TreeCache)>,
     occ: Option<OccCache>,
+    layout: Option<(bool, usize, Arc<VolumeLayout>)>,
 }
 
 impl Renderer {
@@ -147,6 +148,21 @@ impl Renderer {
         Ok(occ)
     }
 
+    fn layout(
+        &mut self,
+        volume: &Arc<Volume>,
+        options: &RenderOptions,
+    ) -> Result<Arc<VolumeLayout>, VolcastError> {
+        if let Some((b, s, l)) = &self.layout {
+            if *b == options.bricked && (!b || *s == options.brick_size) && l.is_for(volume) {
+                return Ok(l.clone());
+            }
+        }
+        let l = Arc::new(VolumeLayout::from_options(volume, options)?);
+        self.layout = Some((options.bricked, options.brick_size, l.clone()));
+        Ok(l)
+    }
+
     pub fn render(
         &mut self,
         scene: &Scene,
@@ -164,8 +180,9 @@ impl Renderer {
         }
         let setup = Instant::now();
         let occ = self.occupancy(scene, options)?;
+        let layout = self.layout(&scene.volume, options)?;
         let setup_ms = setup.elapsed().as_secs_f64() * 1e3;
-        let kernel = KernelContext::new(scene, options);
+        let kernel = KernelContext::with_layout(scene, options, &layout);
         let (frame, mut stats) = match options.engine {
             EngineKind::Conventional => {
                 let pool = self.pool(options.threads)?;

@@ -9,6 +9,8 @@
 
 use std::ops::Range;
 
+use rayon::prelude::*;
+
 use crate::camera::Camera;
 use crate::classify::ClassificationTable;
 use crate::engine::plan::{FramePlan, Scratch};
@@ -59,18 +61,42 @@ pub fn audit(
         k_used: plan.k.k,
         ..Audit::default()
     };
-    let mut work = TileWork::default();
-    let mut scratch = Scratch::default();
-    for idx in 0..plan.tiles.len() {
-        plan.produce(idx, &mut work, &mut scratch);
-        match scene.volume.data() {
-            VoxelData::U8(d) => check(d, scene, &table, &plan, &work, &mut a),
-            VoxelData::U16(d) => check(d, scene, &table, &plan, &work, &mut a),
-            VoxelData::I16(d) => check(d, scene, &table, &plan, &work, &mut a),
-            VoxelData::F32(d) => check(d, scene, &table, &plan, &work, &mut a),
-        }
+    let parts: Vec<Audit> = (0..plan.tiles.len())
+        .into_par_iter()
+        .map(|idx| {
+            let mut a = Audit::default();
+            let mut work = TileWork::default();
+            let mut scratch = Scratch::default();
+            plan.produce(idx, &mut work, &mut scratch);
+            match scene.volume.data() {
+                VoxelData::U8(d) => check(d, scene, &table, &plan, &work, &mut a),
+                VoxelData::U16(d) => check(d, scene, &table, &plan, &work, &mut a),
+                VoxelData::I16(d) => check(d, scene, &table, &plan, &work, &mut a),
+                VoxelData::F32(d) => check(d, scene, &table, &plan, &work, &mut a),
+            }
+            a
+        })
+        .collect();
+    for p in parts {
+        a.add(&p);
     }
     Ok(a)
+}
+
+impl Audit {
+    /// Adds another audit's counts (k_used is kept).
+    pub fn add(&mut self, o: &Audit) {
+        self.rays += o.rays;
+        self.samples += o.samples;
+        self.opaque_samples += o.opaque_samples;
+        self.opaque_in_empty_leaf += o.opaque_in_empty_leaf;
+        self.occupied_missed += o.occupied_missed;
+        self.opaque_missed += o.opaque_missed;
+        self.opaque_skipped_by_hash += o.opaque_skipped_by_hash;
+        self.rays_with_misses += o.rays_with_misses;
+        self.samples_in_empty_leaves += o.samples_in_empty_leaves;
+        self.hash_false_positives += o.hash_false_positives;
+    }
 }
 
 fn inside(ranges: &[Range<u32>], i: u32) -> bool {

@@ -51,14 +51,11 @@ impl<'a> FramePlan<'a> {
         let tiles = tiles_in_z_order(camera.width(), camera.height(), options.tile_size)?;
         let volume = &*scene.volume;
         let requested = if approximate { options.k } else { 1 };
-        let mut k = if options.enforce_prop1 || options.approximation == Approximation::Corners {
-            choose_k(volume, camera, occ.leaf_size, requested)
-        } else {
-            let mut c = choose_k(volume, camera, occ.leaf_size, requested);
-            c.k = requested;
-            c.fallback = false;
-            c
-        };
+        let mut k = choose_k(volume, camera, occ.leaf_size, requested);
+        if !options.enforce_prop1 {
+            k.k = requested;
+            k.fallback = false;
+        }
         if k.k > 1 && k.k > options.tile_size {
             // A subtile never crosses a tile; a larger k is a tile-sized subtile.
             k.k = options.tile_size;

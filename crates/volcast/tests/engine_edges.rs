@@ -1,0 +1,377 @@
+//! Edge cases of the fast engines: bad options, degenerate volumes, tiny and huge
+//! projections, early termination's bound, transfer-function changes.
+
+mod engine_support;
+
+use std::sync::Arc;
+
+use engine_support::*;
+use volcast::camera::Orbit;
+use volcast::options::{Approximation, Pipeline};
+use volcast::phantom::shepp_logan;
+use volcast::presets::preset;
+use volcast::transfer::{Domain, TransferFunction};
+use volcast::{Camera, EngineKind, Mode, RenderOptions, Renderer, Scene, Volume, VoxelData};
+
+fn opts(engine: EngineKind) -> RenderOptions {
+    RenderOptions {
+        engine,
+        early_termination: None,
+        threads: Some(2),
+        ..RenderOptions::default()
+    }
+}
+
+fn fast_engines() -> Vec<RenderOptions> {
+    vec![
+        opts(EngineKind::Conventional),
+        opts(EngineKind::Streaming),
+        RenderOptions {
+            pipeline: Pipeline::Split,
+            k: 4,
+            enforce_prop1: false,
+            ..opts(EngineKind::Streaming)
+        },
+        RenderOptions {
+            k: 1,
+            ..opts(EngineKind::Streaming)
+        },
+    ]
+}
+
+/// Renders with the reference and every fast engine; asserts ≤ 1/255.
+fn check_all(scene: &Scene, cam: &Camera, what: &str) {
+    let mut r = Renderer::new();
+    let (want, _) = r.render(scene, cam, &opts(EngineKind::Reference)).unwrap();
+    for o in fast_engines() {
+        let (got, stats) = r.render(scene, cam, &o).unwrap();
+        let d = diff(&got, &want);
+        assert!(d <= 1, "{what}: {o:?} differs by {d}\n{stats:?}");
+    }
+}
+
+fn ramp_tf() -> TransferFunction {
+    TransferFunction::new(
+        "ramp",
+        Domain::Relative,
+        vec![[0.0, 0.0, 0.0, 0.0, 0.0], [1.0, 1.0, 0.8, 0.6, 0.5]],
+    )
+    .unwrap()
+}
+
+#[test]
+fn bad_options_give_clear_errors() {
+    let v = Arc::new(shepp_logan(16));
+    let scene = Scene::new(v.clone(), preset("shepp-logan").unwrap());
+    let cam = Camera::orbit(&v, &Orbit::default(), 32, 32).unwrap();
+    let mut r = Renderer::new();
+    let base = opts(EngineKind::Streaming);
+    let cases: Vec<(RenderOptions, &str)> = vec![
+        (
+            RenderOptions {
+                k: 0,
+                ..base.clone()
+            },
+            "--k 0",
+        ),
+        (
+            RenderOptions {
+                tile_size: 0,
+                ..base.clone()
+            },
+            "--tile-size 0",
+        ),
+        (
+            RenderOptions {
+                tile_size: 33,
+                ..base.clone()
+            },
+            "--tile-size 33",
+        ),
+        (
+            RenderOptions {
+                hash_bits: 0,
+                ..base.clone()
+            },
+            "--hash-bits 0",
+        ),
+        (
+            RenderOptions {
+                threads: Some(0),
+                ..base.clone()
+            },
+            "--threads",
+        ),
+        (
+            RenderOptions {
+                producers: 0,
+                ..base.clone()
+            },
+            "--producers",
+        ),
+        (
+            RenderOptions {
+                leaf_size: 3,
+                ..base.clone()
+            },
+            "--leaf-size 3",
+        ),
+    ];
+    for (o, needle) in cases {
+        for engine in [EngineKind::Streaming, EngineKind::Conventional] {
+            let o = RenderOptions {
+                engine,
+                ..o.clone()
+            };
+            let e = r.render(&scene, &cam, &o).unwrap_err().to_string();
+            assert!(e.contains(needle), "{needle}: got '{e}'");
+        }
+    }
+}
+
+#[test]
+fn one_voxel_thick_volumes_render_correctly() {
+    for dims in [[1, 20, 17], [20, 1, 17], [19, 18, 1], [1, 1, 9], [1, 1, 1]] {
+        let n = dims[0] * dims[1] * dims[2];
+        let data: Vec<u8> = (0..n).map(|i| ((i * 37) % 251) as u8).collect();
+        let v = Arc::new(Volume::new(dims, VoxelData::U8(data)).unwrap());
+        let scene = Scene::new(v.clone(), ramp_tf());
+        for (az, el, ortho) in [
+            (0.0, 0.0, false),
+            (90.0, 10.0, true),
+            (33.0, 60.0, false),
+            (0.0, 89.0, true),
+        ] {
+            let o = Orbit {
+                azimuth_deg: az,
+                elevation_deg: el,
+                orthographic: ortho,
+                ..Orbit::default()
+            };
+            let cam = Camera::orbit(&v, &o, 32, 24).unwrap();
+            check_all(&scene, &cam, &format!("{dims:?} at {az},{el}"));
+        }
+    }
+}
+
+#[test]
+fn empty_and_opaque_volumes() {
+    let dims = [24, 20, 16];
+    let n = 24 * 20 * 16;
+    // All zeros: fully transparent under a TF that is zero at 0 — nothing to traverse.
+    let empty = Arc::new(Volume::new(dims, VoxelData::U8(vec![0; n])).unwrap());
+    let tf = TransferFunction::new(
+        "t",
+        Domain::Absolute,
+        vec![[0.0, 0.0, 0.0, 0.0, 0.0], [10.0, 1.0, 1.0, 1.0, 0.8]],
+    )
+    .unwrap();
+    let scene = Scene::new(empty.clone(), tf.clone());
+    let cam = Camera::orbit(&empty, &Orbit::default(), 32, 32).unwrap();
+    check_all(&scene, &cam, "empty");
+    let mut r = Renderer::new();
+    let (f, s) = r
+        .render(&scene, &cam, &opts(EngineKind::Streaming))
+        .unwrap();
+    assert!(f.pixels().iter().all(|p| *p == [0.0; 4]));
+    assert_eq!(s.samples_evaluated, 0);
+    assert_eq!(s.occupied_leaves, 0);
+    // Fully opaque: every voxel 255, opacity 1 — every leaf occupied.
+    let full = Arc::new(Volume::new(dims, VoxelData::U8(vec![255; n])).unwrap());
+    let opaque =
+        TransferFunction::new("o", Domain::Absolute, vec![[0.0, 0.2, 0.5, 0.9, 1.0]]).unwrap();
+    for mode in [Mode::Dvr, Mode::Mip] {
+        let mut scene = Scene::new(full.clone(), opaque.clone());
+        scene.mode = mode;
+        for ortho in [false, true] {
+            let o = Orbit {
+                azimuth_deg: 20.0,
+                elevation_deg: 30.0,
+                orthographic: ortho,
+                ..Orbit::default()
+            };
+            let cam = Camera::orbit(&full, &o, 32, 32).unwrap();
+            check_all(&scene, &cam, &format!("opaque {mode:?}"));
+        }
+    }
+}
+
+#[test]
+fn image_larger_than_the_projection_and_tiny_images() {
+    let v = Arc::new(shepp_logan(24));
+    let scene = Scene::new(v.clone(), preset("shepp-logan").unwrap());
+    // Zoomed out: the volume covers a few pixels of a 96² image.
+    for (zoom, ortho) in [(0.1, false), (0.15, true), (0.4, false)] {
+        let o = Orbit {
+            azimuth_deg: 40.0,
+            elevation_deg: 20.0,
+            zoom,
+            orthographic: ortho,
+            ..Orbit::default()
+        };
+        let cam = Camera::orbit(&v, &o, 96, 80).unwrap();
+        check_all(&scene, &cam, &format!("zoom {zoom}"));
+    }
+    // A 5×3 image with 4-pixel tiles (partial tiles everywhere) and k = 2.
+    let cam = Camera::orbit(&v, &Orbit::default(), 5, 3).unwrap();
+    let mut r = Renderer::new();
+    let (want, _) = r
+        .render(&scene, &cam, &opts(EngineKind::Reference))
+        .unwrap();
+    for scheme in [Approximation::Frustum, Approximation::Corners] {
+        let o = RenderOptions {
+            tile_size: 4,
+            k: 2,
+            enforce_prop1: false,
+            approximation: scheme,
+            ..opts(EngineKind::Streaming)
+        };
+        let (got, _) = r.render(&scene, &cam, &o).unwrap();
+        if scheme == Approximation::Frustum {
+            assert!(diff(&got, &want) <= 1);
+        }
+    }
+}
+
+#[test]
+fn early_termination_stays_within_its_bound() {
+    let v = Arc::new(shepp_logan(40));
+    let tf = TransferFunction::new(
+        "dense",
+        Domain::Absolute,
+        vec![
+            [0.0, 0.0, 0.0, 0.0, 0.0],
+            [40.0, 0.9, 0.7, 0.5, 0.4],
+            [255.0, 1.0, 1.0, 1.0, 0.9],
+        ],
+    )
+    .unwrap();
+    let scene = Scene::new(v.clone(), tf);
+    let mut r = Renderer::new();
+    let mut rng = Rng(99);
+    for i in 0..8 {
+        let cam = Camera::orbit(&v, &view(&mut rng, i), 48, 48).unwrap();
+        let (want, _) = r
+            .render(&scene, &cam, &opts(EngineKind::Reference))
+            .unwrap();
+        for th in [0.9, 0.95, 0.99] {
+            // What stops contributes at most the remaining transmittance 1 − th to each
+            // channel; one more level for rounding.
+            let bound = ((1.0 - th) * 255.0f64).ceil() as u8 + 1;
+            for mut o in fast_engines() {
+                o.early_termination = Some(th);
+                let (got, stats) = r.render(&scene, &cam, &o).unwrap();
+                let d = diff(&got, &want);
+                assert!(d <= bound, "threshold {th}: {d} > {bound} ({o:?})");
+                if th == 0.9 {
+                    assert!(stats.rays_terminated_early > 0);
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn a_new_transfer_function_reclassifies_without_rebuilding() {
+    let v = Arc::new(shepp_logan(32));
+    let cam = Camera::orbit(
+        &v,
+        &Orbit {
+            azimuth_deg: 30.0,
+            elevation_deg: 15.0,
+            ..Orbit::default()
+        },
+        48,
+        48,
+    )
+    .unwrap();
+    let mut r = Renderer::new();
+    let tfs = [
+        preset("shepp-logan").unwrap(),
+        TransferFunction::new(
+            "skull",
+            Domain::Absolute,
+            vec![
+                [0.0, 0.0, 0.0, 0.0, 0.0],
+                [200.0, 0.0, 0.0, 0.0, 0.0],
+                [255.0, 1.0, 1.0, 1.0, 0.3],
+            ],
+        )
+        .unwrap(),
+        ramp_tf(),
+    ];
+    let tree = r.octree(&v, 8).unwrap();
+    let mut occupied = Vec::new();
+    for tf in tfs {
+        let scene = Scene::new(v.clone(), tf);
+        let (want, _) = r
+            .render(&scene, &cam, &opts(EngineKind::Reference))
+            .unwrap();
+        let (got, stats) = r
+            .render(&scene, &cam, &opts(EngineKind::Streaming))
+            .unwrap();
+        assert!(diff(&got, &want) <= 1);
+        occupied.push(stats.occupied_leaves);
+        // The same tree object is reused.
+        assert!(Arc::ptr_eq(&tree, &r.octree(&v, 8).unwrap()));
+    }
+    // The skull-only function occupies fewer leaves than the ramp over everything.
+    assert!(occupied[1] < occupied[2], "{occupied:?}");
+}
+
+#[test]
+fn stats_describe_the_frame() {
+    let v = Arc::new(shepp_logan(32));
+    let scene = Scene::new(v.clone(), preset("shepp-logan").unwrap());
+    let cam = Camera::orbit(
+        &v,
+        &Orbit {
+            zoom: 2.0,
+            orthographic: true,
+            ..Orbit::default()
+        },
+        64,
+        64,
+    )
+    .unwrap();
+    let mut r = Renderer::new();
+    for p in [Pipeline::Fused, Pipeline::Split] {
+        let o = RenderOptions {
+            pipeline: p,
+            refine: true,
+            k: 8,
+            enforce_prop1: false,
+            ..opts(EngineKind::Streaming)
+        };
+        let (_, s) = r.render(&scene, &cam, &o).unwrap();
+        assert_eq!(s.engine, "streaming");
+        assert_eq!(s.k_used, 8);
+        assert_eq!(s.consumer_busy_ms.len(), 2);
+        assert!(!s.producer_busy_ms.is_empty());
+        assert_eq!(s.frusta_traversed, 64); // (64 / 8)² subtiles
+        assert!(s.samples_evaluated > 0 && s.segments > 0);
+        assert!(s.samples_skipped_by_hash > 0, "{s:?}");
+        assert!(!s.simd.is_empty());
+    }
+    // Conventional: per-ray traversal.
+    let (_, s) = r
+        .render(&scene, &cam, &opts(EngineKind::Conventional))
+        .unwrap();
+    assert!(s.rays_traversed > 0 && s.k_used == 1);
+    // Prop. 1 enforced at a close-up: falls back and says so.
+    let close = Camera::orbit(
+        &v,
+        &Orbit {
+            zoom: 10.0,
+            ..Orbit::default()
+        },
+        64,
+        64,
+    )
+    .unwrap();
+    let (_, s) = r
+        .render(&scene, &close, &opts(EngineKind::Streaming))
+        .unwrap();
+    assert_eq!(s.proposition1_fallbacks, 1);
+    assert_eq!(s.k_used, 1);
+}
