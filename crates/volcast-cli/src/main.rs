@@ -2,9 +2,11 @@
 //!
 //! Each subcommand lives in its own `cmd_*.rs`; errors print one line and exit with 2.
 
+mod animation;
 mod args;
 mod cmd_compare;
 mod cmd_info;
+mod cmd_orbit;
 mod cmd_render;
 mod cmd_tf;
 
@@ -28,6 +30,8 @@ enum Command {
     Render(Box<cmd_render::RenderArgs>),
     /// Describe a volume: dims, type, spacing, value range, histogram.
     Info(cmd_info::InfoArgs),
+    /// Render a turntable: N views around the volume as PNGs and an animated PNG.
+    Orbit(Box<cmd_orbit::OrbitArgs>),
     /// Transfer functions: list the presets, show one as JSON.
     Tf(cmd_tf::TfArgs),
     /// Compare two PNG images: PSNR, SSIM and the largest channel error.
@@ -39,6 +43,7 @@ fn main() {
     let result = match cli.command {
         Command::Render(a) => cmd_render::run(*a),
         Command::Info(a) => cmd_info::run(a),
+        Command::Orbit(a) => cmd_orbit::run(*a),
         Command::Tf(a) => cmd_tf::run(a),
         Command::Compare(a) => cmd_compare::run(a),
     };

@@ -232,8 +232,13 @@ fn finish_inflate(
             path,
             if early {
                 format!(
-                    "{what}: the {kind} stream ends early (after {} of {want} bytes)",
-                    out.len()
+                    "{what}: the {kind} stream ends early (after {} of {want} bytes{})",
+                    out.len(),
+                    if out.len() as u64 >= want {
+                        ", before its end marker"
+                    } else {
+                        ""
+                    }
                 )
             } else {
                 format!(

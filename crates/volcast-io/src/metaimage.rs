@@ -231,7 +231,12 @@ pub fn from_bytes(path: &Path, bytes: &[u8], options: &LoadOptions) -> Result<Lo
             ));
         }
         let dp = path.parent().unwrap_or(Path::new(".")).join(file);
-        let meta = std::fs::metadata(&dp).map_err(|e| os_error(&dp, e))?;
+        let meta = std::fs::metadata(&dp).map_err(|e| {
+            IoError::invalid(
+                path,
+                format!("data file {}: {}", dp.display(), os_error(&dp, e)),
+            )
+        })?;
         if meta.len() > format::MAX_FILE {
             return Err(IoError::invalid(&dp, "MetaImage data file is too large"));
         }

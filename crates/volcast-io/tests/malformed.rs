@@ -1,0 +1,61 @@
+//! Every file in `tests/malformed/` (tiny damaged files, and inputs the fuzzers found) must
+//! give a clear error that names the file, never a panic or a huge allocation.
+
+use std::path::Path;
+
+use volcast_io::{load, LoadOptions};
+
+#[test]
+fn every_malformed_file_is_a_clear_error() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/malformed");
+    let mut files: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.is_file() && p.extension().is_some_and(|e| e != "md"))
+        .collect();
+    files.sort();
+    assert!(files.len() >= 20, "only {} malformed files", files.len());
+    for f in files {
+        let name = f.file_name().unwrap().to_str().unwrap().to_string();
+        match load(f.to_str().unwrap(), &LoadOptions::default()) {
+            Ok(l) => panic!("{name} loaded as {:?} ({})", l.volume.dims(), l.format),
+            Err(e) => {
+                let msg = e.to_string();
+                println!("{msg}");
+                assert!(
+                    msg.contains(&name) || msg.contains("nonexistent.raw"),
+                    "{name}: error does not name the file: {msg}"
+                );
+                assert!(
+                    msg.len() > name.len() + 10,
+                    "{name}: error says too little: {msg}"
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn specific_problems_are_named() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/malformed");
+    let err = |f: &str| match load(dir.join(f).to_str().unwrap(), &LoadOptions::default()) {
+        Ok(l) => panic!("{f} loaded as {:?}", l.volume.dims()),
+        Err(e) => e.to_string(),
+    };
+    assert!(err("truncated.nrrd").contains("truncated"));
+    assert!(err("huge-dims.nrrd").contains("2^36"));
+    assert!(err("negative-dim.nrrd").contains("must be positive"));
+    assert!(err("zero-dim.nrrd").contains("must be positive"));
+    assert!(err("unknown-encoding.nrrd").contains("encoding 'bzip2'"));
+    assert!(err("gzip-ends-early.nrrd").contains("ends early"));
+    assert!(err("gzip-bomb-claim.nrrd").contains("cannot hold"));
+    assert!(err("dims-exceed-file.mha").contains("truncated"));
+    assert!(err("truncated.nii").contains("truncated"));
+    assert!(err("truncated.nii.gz").contains("ends early"));
+    assert!(err("rgb-datatype.nii").contains("RGB24"));
+    assert!(err("truncated.npy").contains("truncated"));
+    assert!(err("truncated_4x4x4_uint16.raw").contains("needs 128"));
+    assert!(err("gzip-ends-early_8x8x8_uint8.raw.gz").contains("ends early"));
+    assert!(err("bad-block-count.vti").contains("blocks"));
+    assert!(err("truncated-block.vti").contains("truncated"));
+}
