@@ -11,14 +11,12 @@ use volcast::{Camera, Lighting, Mode, Renderer, Scene};
 
 use crate::args::{default_tf_for, parse_color, CameraArgs, EngineArgs, VolumeArgs, DEFAULT_INPUT};
 
+/// What to render and how: shared by `render` and `orbit`.
 #[derive(Args, Debug)]
-pub struct RenderArgs {
+pub struct SceneArgs {
     /// A volume file, or builtin:shepp-logan[:N] / builtin:marschner-lobb[:N].
     /// Default: the built-in Shepp–Logan phantom.
     pub input: Option<String>,
-    /// Output PNG.
-    #[arg(short, long, default_value = "volcast.png")]
-    pub output: PathBuf,
     #[command(flatten)]
     pub volume: VolumeArgs,
     #[command(flatten)]
@@ -45,6 +43,15 @@ pub struct RenderArgs {
     pub background: String,
     #[command(flatten)]
     pub engine: EngineArgs,
+}
+
+#[derive(Args, Debug)]
+pub struct RenderArgs {
+    #[command(flatten)]
+    pub scene: SceneArgs,
+    /// Output PNG.
+    #[arg(short, long, default_value = "volcast.png")]
+    pub output: PathBuf,
     /// Print the frame's statistics.
     #[arg(long)]
     pub stats: bool,
@@ -57,13 +64,15 @@ pub struct RenderArgs {
 pub struct Job {
     pub scene: Scene,
     pub camera: Camera,
+    /// The view the camera was made from (`orbit` turns it).
+    pub orbit: volcast::camera::Orbit,
     pub options: volcast::RenderOptions,
     pub background: Option<[f32; 3]>,
 }
 
 /// Validates the flags and loads the volume: every bad input fails here, before any
 /// rendering and before any file is written.
-pub fn prepare(a: &RenderArgs) -> Result<Job> {
+pub fn prepare(a: &SceneArgs) -> Result<Job> {
     let input = a.input.clone().unwrap_or_else(|| DEFAULT_INPUT.to_string());
     let (w, h) = a.camera.size()?;
     let orbit = a.camera.orbit()?;
@@ -96,6 +105,7 @@ pub fn prepare(a: &RenderArgs) -> Result<Job> {
     Ok(Job {
         scene,
         camera,
+        orbit,
         options,
         background,
     })
@@ -113,7 +123,7 @@ fn parse_window(s: &str) -> Result<volcast::TransferFunction> {
 
 /// A progress bar that appears only on a terminal and only once a render takes longer
 /// than a moment.
-fn lazy_progress_bar() -> (volcast::render::ProgressFn, Arc<Mutex<Option<ProgressBar>>>) {
+pub fn lazy_progress_bar() -> (volcast::render::ProgressFn, Arc<Mutex<Option<ProgressBar>>>) {
     let start = Instant::now();
     let slot: Arc<Mutex<Option<ProgressBar>>> = Arc::new(Mutex::new(None));
     let bar_slot = slot.clone();
@@ -141,7 +151,7 @@ fn lazy_progress_bar() -> (volcast::render::ProgressFn, Arc<Mutex<Option<Progres
 }
 
 pub fn run(a: RenderArgs) -> Result<i32> {
-    let job = prepare(&a)?;
+    let job = prepare(&a.scene)?;
     let mut renderer = Renderer::new();
     let (progress, bar) = lazy_progress_bar();
     renderer.set_progress(Some(progress));

@@ -158,3 +158,38 @@ fn bad_input_is_refused_with_exit_code_2() {
         "x.png",
     );
 }
+
+#[test]
+fn orbit_writes_a_sequence_and_an_animation() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = volcast(
+        &[
+            "orbit",
+            "builtin:shepp-logan:32",
+            "--size",
+            "24x24",
+            "--frames",
+            "4",
+            "--out-dir",
+            "turn",
+        ],
+        dir.path(),
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let turn = dir.path().join("turn");
+    let first = png_pixels(&turn.join("frame_0000.png"));
+    let second = png_pixels(&turn.join("frame_0001.png"));
+    assert_ne!(first, second, "a quarter turn changes the image");
+    assert!(turn.join("frame_0003.png").exists() && !turn.join("frame_0004.png").exists());
+    let file = std::fs::File::open(turn.join("turntable.png")).unwrap();
+    let reader = png::Decoder::new(std::io::BufReader::new(file))
+        .read_info()
+        .unwrap();
+    let actl = reader.info().animation_control.expect("an animated PNG");
+    assert_eq!(actl.num_frames, 4);
+    fails_cleanly(&["orbit", "--frames", "0"], "--frames 0");
+}
