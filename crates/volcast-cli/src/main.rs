@@ -5,6 +5,7 @@
 mod animation;
 mod args;
 mod cmd_compare;
+mod cmd_fetch;
 mod cmd_info;
 mod cmd_orbit;
 mod cmd_render;
@@ -36,6 +37,8 @@ enum Command {
     Tf(cmd_tf::TfArgs),
     /// Compare two PNG images: PSNR, SSIM and the largest channel error.
     Compare(cmd_compare::CompareArgs),
+    /// Download a dataset of the Open SciVis collection, verifying its checksum.
+    Fetch(cmd_fetch::FetchArgs),
 }
 
 fn main() {
@@ -46,6 +49,7 @@ fn main() {
         Command::Orbit(a) => cmd_orbit::run(*a),
         Command::Tf(a) => cmd_tf::run(a),
         Command::Compare(a) => cmd_compare::run(a),
+        Command::Fetch(a) => cmd_fetch::run(a),
     };
     match result {
         Ok(code) => std::process::exit(code),

@@ -151,3 +151,71 @@ pub fn from_paraview(path: &Path, value: &serde_json::Value) -> Result<TransferF
     TransferFunction::new(name, volcast::transfer::Domain::Absolute, points)
         .map_err(|e| IoError::invalid(path, format!("ParaView transfer function: {e}")))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A hand-written ParaView export ("Export" of a colour map with its opacity).
+    const PARAVIEW: &str = r#"[
+      {
+        "ColorSpace" : "RGB",
+        "Name" : "CT bone",
+        "NanColor" : [1, 1, 0],
+        "Points" : [ 0, 0, 0.5, 0, 100, 0.2, 0.5, 0, 200, 1, 0.5, 0 ],
+        "RGBPoints" : [ 0, 0, 0, 0,  50, 1, 0, 0,  200, 1, 1, 1 ]
+      }
+    ]"#;
+
+    #[test]
+    fn paraview_colour_and_opacity_nodes_merge() {
+        let tf = parse_transfer_function(Path::new("bone.json"), PARAVIEW).unwrap();
+        assert_eq!(tf.name, "CT bone");
+        assert_eq!(tf.domain, volcast::transfer::Domain::Absolute);
+        let want = [
+            [0.0, 0.0, 0.0, 0.0, 0.0],
+            [50.0, 1.0, 0.0, 0.0, 0.1],
+            [100.0, 1.0, 1.0 / 3.0, 1.0 / 3.0, 0.2],
+            [200.0, 1.0, 1.0, 1.0, 1.0],
+        ];
+        assert_eq!(tf.points.len(), want.len());
+        for (p, w) in tf.points.iter().zip(want.iter()) {
+            for (a, b) in p.iter().zip(w.iter()) {
+                assert!((a - b).abs() < 1e-12, "{p:?} vs {w:?}");
+            }
+        }
+        // Evaluates like the merged nodes.
+        let c = tf.evaluate(150.0, (0.0, 255.0));
+        assert!((c[3] - 0.6).abs() < 1e-9, "{c:?}");
+    }
+
+    #[test]
+    fn paraview_without_opacity_ramps_and_bad_points_are_named() {
+        let tf = parse_transfer_function(
+            Path::new("c.json"),
+            r#"{"RGBPoints": [10, 0, 0, 1, 20, 1, 0, 0]}"#,
+        )
+        .unwrap();
+        assert_eq!(
+            tf.points,
+            vec![[10.0, 0.0, 0.0, 1.0, 0.0], [20.0, 1.0, 0.0, 0.0, 1.0]]
+        );
+        let e = parse_transfer_function(Path::new("bad.json"), r#"{"RGBPoints": [1, 2, 3]}"#)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("bad.json") && e.contains("multiple of 4"), "{e}");
+        let e = parse_transfer_function(Path::new("bad.json"), "[{\"Name\": 1}]")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("RGBPoints"), "{e}");
+        // volcast's own form still parses.
+        let own =
+            r#"{"name": "x", "domain": "relative", "points": [[0, 0, 0, 0, 0], [1, 1, 1, 1, 1]]}"#;
+        assert_eq!(
+            parse_transfer_function(Path::new("o.json"), own)
+                .unwrap()
+                .name,
+            "x"
+        );
+    }
+}
