@@ -16,6 +16,8 @@ use crate::volume::Volume;
 pub struct KChoice {
     pub k: u32,
     pub fallback: bool,
+    /// Whether the condition holds for the requested k (whatever the policy did).
+    pub holds: bool,
     /// The leaf's projected extent in pixels on the image plane.
     pub leaf_pixels: f64,
     /// Perspective only: eye-to-image-plane over image-plane-to-far-volume distance
@@ -84,6 +86,7 @@ pub fn choose_k(volume: &Volume, camera: &Camera, leaf_size: usize, requested: u
     KChoice {
         k,
         fallback: k < requested,
+        holds: k >= requested,
         leaf_pixels,
         distance_ratio: ratio,
     }

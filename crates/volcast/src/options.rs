@@ -75,6 +75,30 @@ impl Approximation {
     }
 }
 
+/// What a frame does when the camera breaks Proposition 1 for the requested k.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Prop1Policy {
+    /// Fall back (smaller k, or per-ray traversal) only for the literal corner scheme,
+    /// whose correctness rests on the proposition; the frustum scheme is exact for any
+    /// camera and keeps k. The check is recorded in the stats either way.
+    Auto,
+    /// Always fall back when the condition fails (the paper's rule).
+    Always,
+    /// Never fall back (for measuring what the literal scheme misses).
+    Never,
+}
+
+impl Prop1Policy {
+    pub fn parse(s: &str) -> Option<Prop1Policy> {
+        match s.to_ascii_lowercase().as_str() {
+            "auto" => Some(Prop1Policy::Auto),
+            "always" | "on" | "enforce" => Some(Prop1Policy::Always),
+            "never" | "off" => Some(Prop1Policy::Never),
+            _ => None,
+        }
+    }
+}
+
 /// Which SIMD code path the fast engines use.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum SimdChoice {
@@ -118,9 +142,8 @@ pub struct RenderOptions {
     pub emptiness: Emptiness,
     /// How approximated subtiles find their leaves.
     pub approximation: Approximation,
-    /// Check the paper's Proposition 1 every frame and lower k (down to per-ray
-    /// traversal) when the camera breaks it. The frustum scheme is exact either way.
-    pub enforce_prop1: bool,
+    /// When the paper's Proposition 1 (checked every frame) lowers k.
+    pub prop1: Prop1Policy,
 }
 
 impl Default for RenderOptions {
@@ -144,7 +167,7 @@ impl Default for RenderOptions {
             simd: SimdChoice::Auto,
             emptiness: Emptiness::Opacity,
             approximation: Approximation::Frustum,
-            enforce_prop1: true,
+            prop1: Prop1Policy::Auto,
         }
     }
 }

@@ -17,9 +17,73 @@
 use crate::camera::{Camera, Projection, Ray};
 use crate::math::Vec3;
 use crate::octree::Occupancy;
-use crate::ray::{model_ray, sample_span};
+use crate::ray::sample_span;
 use crate::refine::{BitTable, LeafHash};
 use crate::volume::Volume;
+
+/// Model-space pixel rays with the camera's and volume's constants hoisted out of the
+/// loop (the tangent and the inverse direction matrix); the operations are those of
+/// [`Camera::ray_at`] then [`crate::ray::model_ray`], in the same order, so the rays are bit-identical.
+#[derive(Debug, Clone, Copy)]
+pub struct RayGen {
+    w: f64,
+    h: f64,
+    aspect: f64,
+    eye: Vec3,
+    forward: Vec3,
+    right: Vec3,
+    up: Vec3,
+    /// Perspective: tan(fov/2); orthographic: half the view height.
+    t: f64,
+    ortho: bool,
+    inv: crate::math::Mat3,
+    vol_origin: Vec3,
+}
+
+impl RayGen {
+    pub fn new(volume: &Volume, camera: &Camera) -> RayGen {
+        let (w, h) = (camera.width() as f64, camera.height() as f64);
+        let (t, ortho) = match camera.projection() {
+            Projection::Perspective { fov_y_deg } => ((fov_y_deg * 0.5).to_radians().tan(), false),
+            Projection::Orthographic { view_height } => (view_height * 0.5, true),
+        };
+        RayGen {
+            w,
+            h,
+            aspect: w / h,
+            eye: camera.eye(),
+            forward: camera.forward(),
+            right: camera.right(),
+            up: camera.up(),
+            t,
+            ortho,
+            inv: volume.direction().inverse(),
+            vol_origin: Vec3::from(volume.origin()),
+        }
+    }
+
+    /// The model-space ray through continuous image coordinates.
+    #[inline]
+    pub fn ray_at(&self, x: f64, y: f64) -> Ray {
+        let sx = 2.0 * x / self.w - 1.0;
+        let sy = 1.0 - 2.0 * y / self.h;
+        let (origin, dir) = if self.ortho {
+            let half = self.t;
+            (
+                self.eye + self.right * (sx * half * self.aspect) + self.up * (sy * half),
+                self.forward,
+            )
+        } else {
+            let t = self.t;
+            let d = self.forward + self.right * (sx * t * self.aspect) + self.up * (sy * t);
+            (self.eye, d.normalized())
+        };
+        Ray {
+            origin: self.inv * (origin - self.vol_origin),
+            dir: (self.inv * dir).normalized(),
+        }
+    }
+}
 
 /// Per-frame geometry shared by all producers.
 pub struct Geometry<'a> {
@@ -33,6 +97,7 @@ pub struct Geometry<'a> {
     pub box_lo: Vec3,
     pub box_hi: Vec3,
     pub orthographic: bool,
+    pub rays: RayGen,
 }
 
 impl<'a> Geometry<'a> {
@@ -54,13 +119,14 @@ impl<'a> Geometry<'a> {
             box_lo: Vec3::splat(-0.5),
             box_hi: Vec3::new(d[0] as f64 - 0.5, d[1] as f64 - 0.5, d[2] as f64 - 0.5),
             orthographic: matches!(camera.projection(), Projection::Orthographic { .. }),
+            rays: RayGen::new(volume, camera),
         }
     }
 
     /// Model-space ray through continuous image coordinates.
     #[inline]
     pub fn ray_at(&self, x: f64, y: f64) -> Ray {
-        model_ray(self.volume, &self.camera.ray_at(x, y))
+        self.rays.ray_at(x, y)
     }
 
     /// Index-space box of traversal-grid cell `g`, clipped to the volume; `None` if
@@ -425,6 +491,31 @@ mod tests {
     use crate::camera::Orbit;
     use crate::octree::{MinMaxOctree, Occupancy};
     use crate::volume::VoxelData;
+
+    #[test]
+    fn ray_generator_matches_the_camera_bit_for_bit() {
+        let v = Volume::new([5, 6, 7], VoxelData::U8(vec![0; 210]))
+            .unwrap()
+            .with_spacing([0.7, 1.1, 1.3])
+            .unwrap()
+            .with_origin([3.0, -2.0, 1.0])
+            .unwrap()
+            .with_direction([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.2], [0.0, 0.1, 1.0]])
+            .unwrap();
+        for ortho in [false, true] {
+            let o = Orbit {
+                azimuth_deg: 33.0,
+                elevation_deg: 12.0,
+                orthographic: ortho,
+                ..Orbit::default()
+            };
+            let cam = Camera::orbit(&v, &o, 17, 9).unwrap();
+            let g = RayGen::new(&v, &cam);
+            for (x, y) in [(0.5, 0.5), (16.5, 8.5), (3.25, 7.0)] {
+                assert_eq!(g.ray_at(x, y), crate::ray::model_ray(&v, &cam.ray_at(x, y)));
+            }
+        }
+    }
 
     /// Brute force: the occupied leaves the samples of a ray fall in.
     #[test]

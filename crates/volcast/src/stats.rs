@@ -27,6 +27,8 @@ pub struct Stats {
     pub load_balance_stddev_pct: f64,
     /// Frames (0 or 1 here) in which Proposition 1 failed and k was reduced.
     pub proposition1_fallbacks: u64,
+    /// Whether Proposition 1 held for the requested k this frame.
+    pub proposition1_holds: bool,
     /// The approximation interval actually used.
     pub k_used: u32,
     /// Subtile frusta traversed (the conservative approximation).

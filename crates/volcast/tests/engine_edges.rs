@@ -7,7 +7,7 @@ use std::sync::Arc;
 
 use engine_support::*;
 use volcast::camera::Orbit;
-use volcast::options::{Approximation, Pipeline};
+use volcast::options::{Approximation, Pipeline, Prop1Policy};
 use volcast::phantom::shepp_logan;
 use volcast::presets::preset;
 use volcast::transfer::{Domain, TransferFunction};
@@ -29,7 +29,7 @@ fn fast_engines() -> Vec<RenderOptions> {
         RenderOptions {
             pipeline: Pipeline::Split,
             k: 4,
-            enforce_prop1: false,
+            prop1: Prop1Policy::Never,
             ..opts(EngineKind::Streaming)
         },
         RenderOptions {
@@ -222,7 +222,7 @@ fn image_larger_than_the_projection_and_tiny_images() {
         let o = RenderOptions {
             tile_size: 4,
             k: 2,
-            enforce_prop1: false,
+            prop1: Prop1Policy::Never,
             approximation: scheme,
             ..opts(EngineKind::Streaming)
         };
@@ -340,7 +340,7 @@ fn stats_describe_the_frame() {
             pipeline: p,
             refine: true,
             k: 8,
-            enforce_prop1: false,
+            prop1: Prop1Policy::Never,
             ..opts(EngineKind::Streaming)
         };
         let (_, s) = r.render(&scene, &cam, &o).unwrap();
@@ -370,8 +370,28 @@ fn stats_describe_the_frame() {
     )
     .unwrap();
     let (_, s) = r
-        .render(&scene, &close, &opts(EngineKind::Streaming))
+        .render(
+            &scene,
+            &close,
+            &RenderOptions {
+                prop1: Prop1Policy::Always,
+                ..opts(EngineKind::Streaming)
+            },
+        )
         .unwrap();
     assert_eq!(s.proposition1_fallbacks, 1);
+    assert!(!s.proposition1_holds);
     assert_eq!(s.k_used, 1);
+    // The default (frustum scheme) keeps k: it is exact for any camera; the literal
+    // scheme falls back.
+    let (_, s) = r
+        .render(&scene, &close, &opts(EngineKind::Streaming))
+        .unwrap();
+    assert!(s.k_used > 1 && s.proposition1_fallbacks == 0 && !s.proposition1_holds);
+    let literal = RenderOptions {
+        approximation: Approximation::Corners,
+        ..opts(EngineKind::Streaming)
+    };
+    let (_, s) = r.render(&scene, &close, &literal).unwrap();
+    assert!(s.k_used == 1 && s.proposition1_fallbacks == 1);
 }

@@ -12,7 +12,7 @@ mod engine_support;
 
 use engine_support::*;
 use volcast::engine::audit::{audit, Audit};
-use volcast::options::{Approximation, Emptiness};
+use volcast::options::{Approximation, Emptiness, Prop1Policy};
 use volcast::{EngineKind, RenderOptions, Renderer};
 
 fn env_usize(name: &str, default: usize) -> usize {
@@ -80,7 +80,11 @@ fn sweep(paper: bool) {
             // The audit of the conservative scheme (with refining) on this view.
             let a_opts = RenderOptions {
                 k: [2, 4, 8][i % 3],
-                enforce_prop1: i % 2 == 0,
+                prop1: if i % 2 == 0 {
+                    Prop1Policy::Always
+                } else {
+                    Prop1Policy::Auto
+                },
                 ..combos[0].clone()
             };
             let occ = renderer.occupancy(&scene, &a_opts).unwrap();
@@ -96,7 +100,7 @@ fn sweep(paper: bool) {
             // The paper's literal scheme at the same k, Prop. 1 not enforced: count misses.
             let l_opts = RenderOptions {
                 approximation: Approximation::Corners,
-                enforce_prop1: false,
+                prop1: Prop1Policy::Never,
                 ..a_opts
             };
             let l = audit(&scene, &cam, &l_opts, &occ).unwrap();
@@ -104,7 +108,7 @@ fn sweep(paper: bool) {
             literal.add(&l);
             // ...and with Proposition 1 enforced, as the paper intends.
             let p_opts = RenderOptions {
-                enforce_prop1: true,
+                prop1: Prop1Policy::Always,
                 ..l_opts
             };
             let p = audit(&scene, &cam, &p_opts, &occ).unwrap();

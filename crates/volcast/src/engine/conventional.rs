@@ -89,6 +89,7 @@ pub fn render(
         samples_skipped_by_hash: get(3),
         rays_terminated_early: get(4),
         k_used: 1,
+        proposition1_holds: true,
         approximation: "per-ray".into(),
         pipeline: "inline".into(),
         leaf_size: occ.leaf_size,

@@ -6,7 +6,7 @@ use crate::approx::{choose_k, KChoice};
 use crate::camera::Camera;
 use crate::kernel::{KernelContext, LeafFilter};
 use crate::octree::Occupancy;
-use crate::options::{Approximation, RenderOptions};
+use crate::options::{Approximation, Prop1Policy, RenderOptions};
 use crate::producer::{Frustum, Geometry};
 use crate::ray::sample_span;
 use crate::refine::{BitTable, LeafHash};
@@ -52,7 +52,12 @@ impl<'a> FramePlan<'a> {
         let volume = &*scene.volume;
         let requested = if approximate { options.k } else { 1 };
         let mut k = choose_k(volume, camera, occ.leaf_size, requested);
-        if !options.enforce_prop1 {
+        let enforce = match options.prop1 {
+            Prop1Policy::Always => true,
+            Prop1Policy::Never => false,
+            Prop1Policy::Auto => options.approximation == Approximation::Corners,
+        };
+        if !enforce {
             k.k = requested;
             k.fallback = false;
         }

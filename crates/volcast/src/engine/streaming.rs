@@ -78,6 +78,7 @@ pub fn render(
         height: camera.height(),
         k_used: plan.k.k,
         proposition1_fallbacks: plan.k.fallback as u64,
+        proposition1_holds: plan.k.holds,
         ..Stats::default()
     };
     for o in &outs {

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use std::sync::Arc;
 
 use volcast::camera::Orbit;
-use volcast::options::{Approximation, Assignment, Emptiness, Pipeline, SimdChoice};
+use volcast::options::{Approximation, Assignment, Emptiness, Pipeline, Prop1Policy, SimdChoice};
 use volcast::phantom::{marschner_lobb, shepp_logan};
 use volcast::presets::preset;
 use volcast::transfer::{Domain, TransferFunction};
@@ -150,12 +150,12 @@ pub fn combos() -> Vec<RenderOptions> {
         },
         RenderOptions {
             k: 8,
-            enforce_prop1: false,
+            prop1: Prop1Policy::Never,
             ..base.clone()
         },
         RenderOptions {
             k: 16,
-            enforce_prop1: false,
+            prop1: Prop1Policy::Never,
             refine: false,
             leaf_size: 16,
             tile_size: 32,
@@ -170,7 +170,7 @@ pub fn combos() -> Vec<RenderOptions> {
         },
         RenderOptions {
             k: 3,
-            enforce_prop1: false,
+            prop1: Prop1Policy::Never,
             hash_bits: 4,
             hash_seed: 7,
             tile_size: 13,
@@ -179,14 +179,14 @@ pub fn combos() -> Vec<RenderOptions> {
         },
         RenderOptions {
             k: 8,
-            enforce_prop1: false,
+            prop1: Prop1Policy::Never,
             leaf_size: 2,
             hash_bits: 16,
             ..base.clone()
         },
         RenderOptions {
             k: 5,
-            enforce_prop1: false,
+            prop1: Prop1Policy::Never,
             leaf_size: 32,
             tile_size: 20,
             ..base.clone()

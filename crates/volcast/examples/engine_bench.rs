@@ -1,0 +1,325 @@
+//! Side-by-side frame times of the engines on the paper's datasets (the paper's
+//! protocol: 256² image, seeded random views, step 1 voxel, unshaded, semi-transparent
+//! presets; fuel enlarged to 256³ by trilinear upsampling).
+//!
+//! `cargo run --release -p volcast --example engine_bench -- [views] [threads] [configs]`
+//! where configs is a comma list of names from `configs()` (default: all).
+
+use std::sync::Arc;
+use std::time::Instant;
+
+use volcast::camera::Orbit;
+use volcast::interp::trilinear;
+use volcast::math::Vec3;
+use volcast::options::{Approximation, Assignment, Pipeline, Prop1Policy};
+use volcast::presets::preset;
+use volcast::{Camera, EngineKind, RenderOptions, Renderer, Scene, Volume, VoxelData};
+
+fn load(name: &str, dims: [usize; 3]) -> Option<Volume> {
+    let dir =
+        std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/paper");
+    let bytes = std::fs::read(dir.join(name)).ok()?;
+    Volume::new(dims, VoxelData::U8(bytes)).ok()
+}
+
+/// Trilinear upsampling of a u8 volume to `n³` (the paper enlarges fuel to 256³).
+fn enlarge(v: &Volume, n: usize) -> Volume {
+    let VoxelData::U8(d) = v.data() else {
+        panic!("u8")
+    };
+    let dims = v.dims();
+    let mut out = Vec::with_capacity(n * n * n);
+    for k in 0..n {
+        for j in 0..n {
+            for i in 0..n {
+                let f = |x: usize, m: usize| x as f64 * (m - 1) as f64 / (n - 1) as f64;
+                let p = Vec3::new(f(i, dims[0]), f(j, dims[1]), f(k, dims[2]));
+                out.push(trilinear(d, dims, p).round() as u8);
+            }
+        }
+    }
+    Volume::new([n, n, n], VoxelData::U8(out)).unwrap()
+}
+
+fn configs(threads: usize) -> Vec<(&'static str, RenderOptions)> {
+    let base = RenderOptions {
+        threads: Some(threads),
+        ..RenderOptions::default()
+    };
+    let s = |o: RenderOptions| RenderOptions {
+        engine: EngineKind::Streaming,
+        ..o
+    };
+    vec![
+        (
+            "reference",
+            RenderOptions {
+                engine: EngineKind::Reference,
+                ..base.clone()
+            },
+        ),
+        (
+            "conventional",
+            RenderOptions {
+                engine: EngineKind::Conventional,
+                ..base.clone()
+            },
+        ),
+        ("streaming", s(base.clone())),
+        (
+            "stream-k1",
+            s(RenderOptions {
+                k: 1,
+                ..base.clone()
+            }),
+        ),
+        (
+            "stream-k8-noprop1",
+            s(RenderOptions {
+                prop1: Prop1Policy::Never,
+                ..base.clone()
+            }),
+        ),
+        (
+            "stream-k4-noprop1",
+            s(RenderOptions {
+                k: 4,
+                prop1: Prop1Policy::Never,
+                ..base.clone()
+            }),
+        ),
+        (
+            "stream-norefine",
+            s(RenderOptions {
+                refine: false,
+                prop1: Prop1Policy::Never,
+                ..base.clone()
+            }),
+        ),
+        (
+            "stream-corners",
+            s(RenderOptions {
+                approximation: Approximation::Corners,
+                prop1: Prop1Policy::Never,
+                ..base.clone()
+            }),
+        ),
+        (
+            "stream-split",
+            s(RenderOptions {
+                pipeline: Pipeline::Split,
+                ..base.clone()
+            }),
+        ),
+        (
+            "stream-split-noprop1",
+            s(RenderOptions {
+                pipeline: Pipeline::Split,
+                prop1: Prop1Policy::Never,
+                ..base.clone()
+            }),
+        ),
+        (
+            "stream-fused-noprop1",
+            s(RenderOptions {
+                pipeline: Pipeline::Fused,
+                prop1: Prop1Policy::Never,
+                ..base.clone()
+            }),
+        ),
+        (
+            "stream-dynamic",
+            s(RenderOptions {
+                assignment: Assignment::Dynamic,
+                prop1: Prop1Policy::Never,
+                ..base.clone()
+            }),
+        ),
+        (
+            "stream-leaf4",
+            s(RenderOptions {
+                leaf_size: 4,
+                prop1: Prop1Policy::Never,
+                ..base.clone()
+            }),
+        ),
+        (
+            "stream-leaf8",
+            s(RenderOptions {
+                leaf_size: 8,
+                prop1: Prop1Policy::Never,
+                ..base.clone()
+            }),
+        ),
+        (
+            "stream-leaf16",
+            s(RenderOptions {
+                leaf_size: 16,
+                prop1: Prop1Policy::Never,
+                ..base.clone()
+            }),
+        ),
+        (
+            "stream-leaf32",
+            s(RenderOptions {
+                leaf_size: 32,
+                prop1: Prop1Policy::Never,
+                ..base.clone()
+            }),
+        ),
+        (
+            "stream-leaf16-prop1",
+            s(RenderOptions {
+                leaf_size: 16,
+                ..base.clone()
+            }),
+        ),
+        (
+            "stream-leaf32-prop1",
+            s(RenderOptions {
+                leaf_size: 32,
+                ..base.clone()
+            }),
+        ),
+        (
+            "stream-noet",
+            s(RenderOptions {
+                early_termination: None,
+                ..base.clone()
+            }),
+        ),
+    ]
+}
+
+/// CPU time of the whole process (all threads, dead ones included), in ms.
+fn cpu_ms() -> f64 {
+    let s = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
+    let rest = s.rsplit(')').next().unwrap_or("");
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let t = |i: usize| f.get(i).and_then(|v| v.parse::<f64>().ok()).unwrap_or(0.0);
+    // Fields 14 and 15 (utime, stime) are at 11 and 12 after the ')'; ticks of 10 ms.
+    (t(11) + t(12)) * 10.0
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(|a, b| a.total_cmp(b));
+    if v.is_empty() {
+        f64::NAN
+    } else {
+        v[v.len() / 2]
+    }
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let views: usize = args.get(1).and_then(|s| s.parse().ok()).unwrap_or(24);
+    let threads: usize = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(2);
+    let verbose = std::env::var_os("VERBOSE").is_some();
+    let wanted: Option<Vec<String>> = args
+        .get(3)
+        .map(|s| s.split(',').map(String::from).collect());
+    let mut sets = Vec::new();
+    for (file, dims, tf) in [
+        ("foot-lossy_256x256x256_uint8.raw", [256, 256, 256], "foot"),
+        (
+            "aneurism_256x256x256_uint8.raw",
+            [256, 256, 256],
+            "aneurism",
+        ),
+        ("engine_256x256x128_uint8.raw", [256, 256, 128], "engine"),
+        ("fuel_64x64x64_uint8.raw", [64, 64, 64], "fuel"),
+    ] {
+        if let Ok(only) = std::env::var("DATASETS") {
+            if !only.split(',').any(|x| x == tf) {
+                continue;
+            }
+        }
+        let Some(mut v) = load(file, dims) else {
+            eprintln!("skip {file}: absent");
+            continue;
+        };
+        if tf == "fuel" {
+            v = enlarge(&v, 256);
+        }
+        sets.push((tf, Arc::new(v)));
+    }
+    let cfgs: Vec<_> = configs(threads)
+        .into_iter()
+        .filter(|(n, _)| wanted.as_ref().is_none_or(|w| w.iter().any(|x| x == n)))
+        .collect();
+    let mut renderer = Renderer::new();
+    println!(
+        "# {views} views, 256x256, {threads} threads; median wall ms / mean CPU ms per frame (median k, simd)"
+    );
+    print!("{:<22}", "config");
+    for (n, _) in &sets {
+        print!("{n:>26}");
+    }
+    println!("{:>12}", "mean");
+    let mut rows = Vec::new();
+    for (name, o) in &cfgs {
+        print!("{name:<22}");
+        let mut meds = Vec::new();
+        for (tf, v) in &sets {
+            let scene = Scene::new(v.clone(), preset(tf).unwrap());
+            let mut seed = 0x5eedu64;
+            let mut times = Vec::new();
+            let mut ks = Vec::new();
+            let mut simd = String::new();
+            let mut cpu = 0.0;
+            // Reference: a few views only (it is slow); others: all. Warm the caches first.
+            let n = if o.engine == EngineKind::Reference {
+                views.min(3)
+            } else {
+                views
+            };
+            let warm = Camera::orbit(v, &Orbit::default(), 256, 256).unwrap();
+            renderer.render(&scene, &warm, o).unwrap();
+            for _ in 0..n {
+                let mut r = || {
+                    seed = seed.wrapping_add(0x9E37_79B9_7F4A_7C15);
+                    let mut z = seed;
+                    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+                    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+                    ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+                };
+                let orbit = Orbit {
+                    azimuth_deg: 360.0 * r(),
+                    elevation_deg: 160.0 * r() - 80.0,
+                    ..Orbit::default()
+                };
+                let cam = Camera::orbit(v, &orbit, 256, 256).unwrap();
+                let t = Instant::now();
+                let c0 = cpu_ms();
+                let (_, s) = renderer.render(&scene, &cam, o).unwrap();
+                cpu += cpu_ms() - c0;
+                times.push(t.elapsed().as_secs_f64() * 1e3);
+                if verbose {
+                    eprintln!(
+                        "{name} {tf}: {:.1} ms prod {:?} cons {:?} wait {:?} rays {} frusta {} segs {} samples {} skipped {} early {} occ {}/{}",
+                        s.frame_ms, s.producer_busy_ms, s.consumer_busy_ms, s.consumer_wait_ms,
+                        s.rays_traversed, s.frusta_traversed, s.segments, s.samples_evaluated,
+                        s.samples_skipped_by_hash, s.rays_terminated_early, s.occupied_leaves, s.leaves
+                    );
+                }
+                ks.push(s.k_used);
+                simd = s.simd.clone();
+            }
+            let m = median(&mut times);
+            ks.sort_unstable();
+            print!(
+                "{:>26}",
+                format!(
+                    "{m:.1}/{:.1}cpu (k{} {})",
+                    cpu / n as f64,
+                    ks[ks.len() / 2],
+                    simd
+                )
+            );
+            meds.push(m);
+        }
+        let mean = meds.iter().sum::<f64>() / meds.len().max(1) as f64;
+        println!("{mean:>12.1}");
+        rows.push((name, mean));
+    }
+}
