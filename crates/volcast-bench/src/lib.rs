@@ -6,9 +6,12 @@
 //! here, never in tests.
 
 pub mod charts;
+pub mod cli;
 pub mod datasets;
 pub mod measure;
 pub mod paper;
+pub mod peers;
+pub mod scale;
 pub mod summary;
 pub mod system;
 pub mod views;

@@ -164,8 +164,8 @@ mod tests {
         }
         // ...and, for a centred orbit, is the volume's centre.
         let c = v.world_center().to_array();
-        for i in 0..3 {
-            assert!((e.target[i] - c[i]).abs() < 1e-9);
+        for (t, c) in e.target.iter().zip(c) {
+            assert!((t - c).abs() < 1e-9);
         }
         let json = serde_json::to_value(&e).unwrap();
         for key in ["eye", "target", "up", "fov_y_deg", "width", "height"] {

@@ -1,0 +1,725 @@
+//! `volcast bench peers`: volcast against VTK's ray casters on the same volumes, views,
+//! transfer functions, image sizes and sample distances.
+//!
+//! VTK runs in a child process (bench/peers/vtk_peer.py, `serve` mode) that this module
+//! drives line by line, so volcast and VTK frames alternate in one run, view by view.
+//! Each image is compared with volcast's reference image of the same view (PSNR over
+//! black).
+
+use std::fmt::Write as _;
+use std::io::{BufRead, BufReader, Write};
+use std::path::{Path, PathBuf};
+use std::process::{Child, ChildStdin, ChildStdout, Command, Stdio};
+
+use anyhow::{anyhow, bail, Context, Result};
+use serde::Serialize;
+use serde_json::{json, Value};
+use volcast::frame::Frame;
+use volcast::options::{EngineKind, RenderOptions};
+use volcast::transfer::Domain;
+use volcast::{Scene, VoxelData};
+
+use crate::charts::{self, Series};
+use crate::datasets::{self, DatasetSpec};
+use crate::measure::{psnr_db, Slot, Variant};
+use crate::paper::{fmt_db, fmt_ms, scene_for, write_json};
+use crate::summary::{median, median_ratio, min};
+use crate::system::MachineInfo;
+use crate::views::{export_camera, random_views};
+
+/// One comparison setting.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct PeerSetting {
+    pub name: String,
+    pub size: u32,
+    pub step_voxels: f64,
+    pub shading: bool,
+}
+
+/// The two settings of the issue: (a) 256², step 1, unshaded; (b) 512², step 0.5, shaded.
+pub fn default_settings() -> Vec<PeerSetting> {
+    vec![
+        PeerSetting {
+            name: "a".into(),
+            size: 256,
+            step_voxels: 1.0,
+            shading: false,
+        },
+        PeerSetting {
+            name: "b".into(),
+            size: 512,
+            step_voxels: 0.5,
+            shading: true,
+        },
+    ]
+}
+
+#[derive(Debug, Clone)]
+pub struct PeersConfig {
+    pub data_dir: Option<PathBuf>,
+    pub views: usize,
+    pub seed: u64,
+    /// Timed frames per view and renderer (after one warm frame).
+    pub repeats: usize,
+    pub settings: Vec<PeerSetting>,
+    pub python: String,
+    /// The peer script; `None` looks for bench/peers/vtk_peer.py.
+    pub script: Option<PathBuf>,
+    /// VTK mappers: "fixed", "gpu".
+    pub mappers: Vec<String>,
+    pub threads: Option<usize>,
+    pub only: Vec<String>,
+    pub out_dir: PathBuf,
+    pub charts: bool,
+    pub command: String,
+}
+
+impl PeersConfig {
+    pub fn full(out_dir: PathBuf) -> PeersConfig {
+        PeersConfig {
+            data_dir: None,
+            views: 6,
+            seed: 2008,
+            repeats: 3,
+            settings: default_settings(),
+            python: "python3".into(),
+            script: None,
+            mappers: vec!["fixed".into(), "gpu".into()],
+            threads: Some(2),
+            only: vec![],
+            out_dir,
+            charts: true,
+            command: "volcast bench peers".into(),
+        }
+    }
+}
+
+/// Finds bench/peers/vtk_peer.py from the working directory or this crate's folder.
+pub fn find_script(explicit: Option<&Path>) -> Result<PathBuf> {
+    if let Some(p) = explicit {
+        if !p.is_file() {
+            bail!("--script {}: no such file", p.display());
+        }
+        return Ok(p.to_path_buf());
+    }
+    let mut c = vec![];
+    if let Ok(cwd) = std::env::current_dir() {
+        for up in cwd.ancestors().take(4) {
+            c.push(up.join("bench/peers/vtk_peer.py"));
+        }
+    }
+    c.push(Path::new(env!("CARGO_MANIFEST_DIR")).join("../../bench/peers/vtk_peer.py"));
+    c.into_iter().find(|p| p.is_file()).ok_or_else(|| {
+        anyhow!("cannot find bench/peers/vtk_peer.py; run from the repository or pass --script")
+    })
+}
+
+/// The VTK child process.
+pub struct Peer {
+    child: Child,
+    stdin: ChildStdin,
+    stdout: BufReader<ChildStdout>,
+}
+
+impl Peer {
+    pub fn start(python: &str, script: &Path) -> Result<Peer> {
+        let mut child = Command::new(python)
+            .arg(script)
+            .arg("serve")
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit())
+            .spawn()
+            .with_context(|| format!("cannot start {python} {}", script.display()))?;
+        let stdin = child.stdin.take().expect("piped");
+        let stdout = BufReader::new(child.stdout.take().expect("piped"));
+        Ok(Peer {
+            child,
+            stdin,
+            stdout,
+        })
+    }
+
+    /// Sends one command and reads its JSON answer (lines that are not JSON are skipped).
+    pub fn call(&mut self, cmd: &Value) -> Result<Value> {
+        writeln!(self.stdin, "{cmd}").context("the VTK peer stopped reading")?;
+        self.stdin.flush()?;
+        loop {
+            let mut line = String::new();
+            if self.stdout.read_line(&mut line)? == 0 {
+                bail!("the VTK peer exited (is vtk installed? pip install vtk; apt-get install libosmesa6)");
+            }
+            let t = line.trim();
+            if t.starts_with('{') {
+                let v: Value = serde_json::from_str(t)
+                    .with_context(|| format!("VTK peer answered nonsense: {t}"))?;
+                if v.get("ok") == Some(&Value::Bool(true)) {
+                    return Ok(v);
+                }
+                bail!(
+                    "VTK peer: {}",
+                    v.get("error").and_then(|e| e.as_str()).unwrap_or(t)
+                );
+            }
+        }
+    }
+}
+
+impl Drop for Peer {
+    fn drop(&mut self) {
+        let _ = writeln!(self.stdin, "{}", json!({"cmd": "quit"}));
+        let _ = self.stdin.flush();
+        let _ = self.child.wait();
+    }
+}
+
+/// Transfer-function points in data values, as VTK takes them.
+pub fn absolute_tf_points(scene: &Scene) -> Vec<[f64; 5]> {
+    let (lo, hi) = scene.volume.value_range();
+    match scene.tf.domain {
+        Domain::Absolute => scene.tf.points.clone(),
+        Domain::Relative => scene
+            .tf
+            .points
+            .iter()
+            .map(|p| [lo + p[0] * (hi - lo), p[1], p[2], p[3], p[4]])
+            .collect(),
+    }
+}
+
+/// The `load` command for a scene whose voxels are in `raw`.
+pub fn load_command(
+    scene: &Scene,
+    raw: &Path,
+    size: u32,
+    threads: usize,
+    mappers: &[String],
+) -> Value {
+    let v = &scene.volume;
+    json!({
+        "cmd": "load",
+        "raw": raw,
+        "dims": v.dims(),
+        "dtype": v.voxel_type().name(),
+        "spacing": v.spacing(),
+        "origin": v.origin(),
+        "tf": absolute_tf_points(scene),
+        "unit_distance": v.unit_step(),
+        "sample_distance": scene.step(),
+        "shading": scene.lighting.map(|l| json!({
+            "ambient": l.ambient, "diffuse": l.diffuse,
+            "specular": l.specular, "shininess": l.shininess,
+        })),
+        "width": size,
+        "height": size,
+        "threads": threads,
+        "mappers": mappers,
+    })
+}
+
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct PeerRow {
+    pub renderer: String,
+    pub available: bool,
+    pub error: Option<String>,
+    pub median_ms: Option<f64>,
+    pub per_view_ms: Vec<f64>,
+    /// Median over views of (this renderer's ms / VTK fixed-point's ms).
+    pub ratio_to_vtk_fixed: Option<f64>,
+    pub psnr_min_db: Option<f64>,
+    pub psnr_median_db: Option<f64>,
+}
+
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct PeerDataset {
+    pub name: String,
+    pub dims: [usize; 3],
+    pub upsampled_from: Option<[usize; 3]>,
+    pub rows: Vec<PeerRow>,
+}
+
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct PeerSettingReport {
+    pub setting: PeerSetting,
+    pub datasets: Vec<PeerDataset>,
+}
+
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct PeersReport {
+    pub protocol: &'static str,
+    pub command: String,
+    pub machine: MachineInfo,
+    pub views: usize,
+    pub seed: u64,
+    pub repeats: usize,
+    pub threads: Option<usize>,
+    pub vtk: Option<Value>,
+    pub settings: Vec<PeerSettingReport>,
+    pub charts: Vec<String>,
+    pub notes: Vec<String>,
+}
+
+fn rgba_over_black(frame: &Frame) -> Vec<u8> {
+    frame.to_rgba8(Some([0.0; 3]))
+}
+
+fn psnr_rgba(a: &[u8], b: &[u8], w: u32, h: u32) -> f64 {
+    volcast::metrics::compare_rgba8(a, b, w, h).psnr_db
+}
+
+struct RowAcc {
+    name: String,
+    ms: Vec<Option<f64>>,
+    psnr: Vec<f64>,
+    error: Option<String>,
+}
+
+impl RowAcc {
+    fn new(name: &str) -> RowAcc {
+        RowAcc {
+            name: name.into(),
+            ms: vec![],
+            psnr: vec![],
+            error: None,
+        }
+    }
+}
+
+/// Runs every setting on every dataset; writes peers.md, peers.json and charts.
+pub fn run(config: &PeersConfig, progress: &mut dyn FnMut(&str)) -> Result<PeersReport> {
+    let dir = datasets::find_data_dir(config.data_dir.as_deref())?;
+    std::fs::create_dir_all(&config.out_dir)
+        .with_context(|| format!("cannot create --out {}", config.out_dir.display()))?;
+    let script = find_script(config.script.as_deref())?;
+    let mut notes = vec![];
+    let mut peer = match Peer::start(&config.python, &script) {
+        Ok(p) => Some(p),
+        Err(e) => {
+            notes.push(format!("VTK not measured: {e}"));
+            None
+        }
+    };
+    let threads = config.threads.unwrap_or_else(|| {
+        std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1)
+    });
+    let specs: Vec<DatasetSpec> = datasets::paper_datasets(false)
+        .into_iter()
+        .filter(|s| config.only.is_empty() || config.only.contains(&s.name))
+        .collect();
+    let views = random_views(config.seed, config.views);
+    let mut vtk_info = None;
+    let mut settings = vec![];
+    for setting in &config.settings {
+        let mut ds_reports = vec![];
+        for spec in &specs {
+            let loaded = datasets::load(&dir, spec)?;
+            let (raw, temp) = if loaded.upsampled_from.is_some() {
+                let p = config.out_dir.join(format!("{}.upsampled.raw", spec.name));
+                let VoxelData::U8(bytes) = loaded.volume.data() else {
+                    bail!("upsampled volumes are uint8");
+                };
+                std::fs::write(&p, bytes)
+                    .with_context(|| format!("cannot write {}", p.display()))?;
+                (p, true)
+            } else {
+                (loaded.file.clone(), false)
+            };
+            let dims = loaded.volume.dims();
+            let scene = scene_for(
+                loaded.volume,
+                &spec.preset,
+                setting.step_voxels,
+                setting.shading,
+            )?;
+            let mut rows = vec![
+                RowAcc::new("volcast streaming"),
+                RowAcc::new("volcast conventional"),
+                RowAcc::new("volcast reference"),
+            ];
+            for m in &config.mappers {
+                rows.push(RowAcc::new(match m.as_str() {
+                    "fixed" => "VTK fixed-point (CPU)",
+                    "gpu" => "VTK GPU (Mesa software GL)",
+                    other => other,
+                }));
+            }
+            let mut vtk_ok = false;
+            if let Some(p) = peer.as_mut() {
+                match p.call(&load_command(
+                    &scene,
+                    &raw,
+                    setting.size,
+                    threads,
+                    &config.mappers,
+                )) {
+                    Ok(info) => {
+                        vtk_ok = true;
+                        vtk_info.get_or_insert(info);
+                    }
+                    Err(e) => {
+                        for r in rows.iter_mut().skip(3) {
+                            r.error = Some(e.to_string());
+                        }
+                    }
+                }
+            }
+            let opts = |e: EngineKind| RenderOptions {
+                engine: e,
+                threads: Some(threads),
+                ..RenderOptions::default()
+            };
+            let mut slots = [
+                Slot::new(Variant::new("streaming", "", opts(EngineKind::Streaming))),
+                Slot::new(Variant::new(
+                    "conventional",
+                    "",
+                    opts(EngineKind::Conventional),
+                )),
+                Slot::new(Variant::new("reference", "", opts(EngineKind::Reference))),
+            ];
+            for (vi, view) in views.iter().enumerate() {
+                let cam = view.camera(&scene.volume, setting.size, setting.size)?;
+                let reference = slots[2].render(&scene, &cam);
+                let ref_rgba = reference.as_ref().map(|(f, _)| rgba_over_black(f));
+                if let Some((_, s)) = &reference {
+                    rows[2].ms.push(Some(s.wall_ms));
+                    rows[2].psnr.push(f64::INFINITY);
+                } else {
+                    rows[2].ms.push(None);
+                }
+                for (si, slot) in slots.iter_mut().enumerate().take(2) {
+                    let _ = slot.render(&scene, &cam); // warm, as VTK's
+                    let mut t = vec![];
+                    let mut last = None;
+                    for _ in 0..config.repeats.max(1) {
+                        if let Some((f, s)) = slot.render(&scene, &cam) {
+                            t.push(s.wall_ms);
+                            last = Some(f);
+                        }
+                    }
+                    rows[si].ms.push(median(&t));
+                    if let (Some(f), Some(r)) = (&last, &reference) {
+                        rows[si].psnr.push(psnr_db(f, &r.0));
+                    }
+                    if let Some(e) = &slot.error {
+                        rows[si].error = Some(e.clone());
+                    }
+                }
+                if let (Some(p), true) = (peer.as_mut(), vtk_ok) {
+                    for (mi, m) in config.mappers.iter().enumerate() {
+                        let row = &mut rows[3 + mi];
+                        if row.error.is_some() {
+                            row.ms.push(None);
+                            continue;
+                        }
+                        let img = config.out_dir.join(format!("vtk-{m}.rgba"));
+                        let cam_json =
+                            export_camera(&scene.volume, view, setting.size, setting.size)?;
+                        let cmd = json!({
+                            "cmd": "render", "mapper": m, "camera": cam_json,
+                            "frames": config.repeats.max(1), "image": img,
+                        });
+                        match p.call(&cmd) {
+                            Ok(v) => {
+                                let t: Vec<f64> = v["ms"]
+                                    .as_array()
+                                    .map(|a| a.iter().filter_map(|x| x.as_f64()).collect())
+                                    .unwrap_or_default();
+                                row.ms.push(median(&t));
+                                if let (Ok(bytes), Some(r)) = (std::fs::read(&img), &ref_rgba) {
+                                    if bytes.len() == r.len() {
+                                        row.psnr.push(psnr_rgba(
+                                            &bytes,
+                                            r,
+                                            setting.size,
+                                            setting.size,
+                                        ));
+                                    }
+                                }
+                                let _ = std::fs::remove_file(&img);
+                            }
+                            Err(e) => {
+                                row.error = Some(e.to_string());
+                                row.ms.push(None);
+                            }
+                        }
+                    }
+                }
+                let line = rows
+                    .iter()
+                    .filter_map(|r| {
+                        Some(format!("{} {:.1}", r.name, r.ms.last().copied().flatten()?))
+                    })
+                    .collect::<Vec<_>>()
+                    .join(", ");
+                progress(&format!(
+                    "peers ({}) {} view {}/{}: {line} ms",
+                    setting.name,
+                    spec.name,
+                    vi + 1,
+                    views.len()
+                ));
+            }
+            if temp {
+                let _ = std::fs::remove_file(&raw);
+            }
+            let fixed_idx = config
+                .mappers
+                .iter()
+                .position(|m| m == "fixed")
+                .map(|i| i + 3);
+            let fixed_ms: Option<Vec<f64>> =
+                fixed_idx.map(|i| rows[i].ms.iter().map(|m| m.unwrap_or(f64::NAN)).collect());
+            let out_rows = rows
+                .iter()
+                .map(|r| {
+                    let per_view: Vec<f64> = r.ms.iter().map(|m| m.unwrap_or(f64::NAN)).collect();
+                    let ratio = fixed_ms.as_ref().and_then(|f| {
+                        let (a, b): (Vec<f64>, Vec<f64>) = per_view
+                            .iter()
+                            .zip(f)
+                            .filter(|(a, b)| a.is_finite() && b.is_finite())
+                            .map(|(a, b)| (*a, *b))
+                            .unzip();
+                        median_ratio(&a, &b)
+                    });
+                    let finite: Vec<f64> =
+                        per_view.iter().copied().filter(|x| x.is_finite()).collect();
+                    PeerRow {
+                        renderer: r.name.clone(),
+                        available: !finite.is_empty(),
+                        error: r.error.clone(),
+                        median_ms: median(&finite),
+                        per_view_ms: finite,
+                        ratio_to_vtk_fixed: ratio,
+                        psnr_min_db: if r.psnr.is_empty() {
+                            None
+                        } else {
+                            min(&r.psnr)
+                        },
+                        psnr_median_db: if !r.psnr.is_empty()
+                            && r.psnr.iter().all(|p| p.is_infinite())
+                        {
+                            Some(f64::INFINITY)
+                        } else {
+                            median(&r.psnr)
+                        },
+                    }
+                })
+                .collect();
+            ds_reports.push(PeerDataset {
+                name: spec.name.clone(),
+                dims,
+                upsampled_from: loaded.upsampled_from,
+                rows: out_rows,
+            });
+        }
+        settings.push(PeerSettingReport {
+            setting: setting.clone(),
+            datasets: ds_reports,
+        });
+    }
+    drop(peer);
+    let mut report = PeersReport {
+        protocol: "peers",
+        command: config.command.clone(),
+        machine: MachineInfo::detect(),
+        views: config.views,
+        seed: config.seed,
+        repeats: config.repeats,
+        threads: Some(threads),
+        vtk: vtk_info,
+        settings,
+        charts: vec![],
+        notes,
+    };
+    if config.charts {
+        match write_charts(&report, &config.out_dir) {
+            Ok(f) => report.charts = f,
+            Err(e) => report.notes.push(format!("charts not written: {e}")),
+        }
+    }
+    write_json(&config.out_dir.join("peers.json"), &report)?;
+    std::fs::write(config.out_dir.join("peers.md"), markdown(&report))
+        .with_context(|| format!("cannot write {}", config.out_dir.join("peers.md").display()))?;
+    Ok(report)
+}
+
+pub fn markdown(r: &PeersReport) -> String {
+    let mut s = String::new();
+    let _ = writeln!(s, "# volcast vs VTK\n");
+    let _ =
+        writeln!(
+        s,
+        "`{}` — {} — CPU: {} ({} logical CPUs), {} threads for every renderer. {} seeded views \
+         (seed {}), one warm frame then {} timed frames per view and renderer (VTK timings \
+         include a pixel read-back); renderers alternate view by view. PSNR of each image \
+         against volcast's reference image of the same view, over black.\n",
+        r.command,
+        r.machine.date_utc,
+        r.machine.cpu_model,
+        r.machine.logical_cpus,
+        r.threads.map(|t| t.to_string()).unwrap_or_else(|| "all".into()),
+        r.views,
+        r.seed,
+        r.repeats
+    );
+    if let Some(v) = &r.vtk {
+        let _ = writeln!(
+            s,
+            "VTK {} ({}; OpenGL: {}).\n",
+            v.get("vtk_version").and_then(|x| x.as_str()).unwrap_or("?"),
+            v.get("window_class")
+                .and_then(|x| x.as_str())
+                .unwrap_or("?"),
+            v.get("gl_renderer").and_then(|x| x.as_str()).unwrap_or("?")
+        );
+    }
+    for n in &r.notes {
+        let _ = writeln!(s, "- {n}");
+    }
+    for st in &r.settings {
+        let g = &st.setting;
+        let _ = writeln!(
+            s,
+            "\n## Setting ({}): {}², step {} voxel, {}\n",
+            g.name,
+            g.size,
+            g.step_voxels,
+            if g.shading { "shaded" } else { "unshaded" }
+        );
+        let _ = writeln!(
+            s,
+            "| dataset | renderer | median ms | ÷ VTK fixed-point | PSNR min / median (dB) |"
+        );
+        let _ = writeln!(s, "|---|---|---|---|---|");
+        for d in &st.datasets {
+            for row in &d.rows {
+                let ms = if row.available {
+                    fmt_ms(row.median_ms)
+                } else {
+                    format!("n/a ({})", row.error.as_deref().unwrap_or("not run"))
+                };
+                let _ = writeln!(
+                    s,
+                    "| {} | {} | {} | {} | {} / {} |",
+                    d.name,
+                    row.renderer,
+                    ms,
+                    row.ratio_to_vtk_fixed
+                        .map(|x| format!("{x:.3}"))
+                        .unwrap_or_else(|| "n/a".into()),
+                    fmt_db(row.psnr_min_db),
+                    fmt_db(row.psnr_median_db)
+                );
+            }
+        }
+    }
+    let _ = writeln!(s, "\nTargets: volcast streaming ≤ 1/3 of VTK fixed-point (ratio ≤ 0.333) on every dataset; PSNR of volcast's default (early termination 0.99) ≥ 45 dB against its reference on every view.");
+    if !r.charts.is_empty() {
+        let _ = writeln!(s, "\nCharts: {}", r.charts.join(", "));
+    }
+    s
+}
+
+fn write_charts(r: &PeersReport, dir: &Path) -> Result<Vec<String>> {
+    let mut files = vec![];
+    for st in &r.settings {
+        let groups: Vec<String> = st.datasets.iter().map(|d| d.name.clone()).collect();
+        let names: Vec<String> = st
+            .datasets
+            .first()
+            .map(|d| d.rows.iter().map(|r| r.renderer.clone()).collect())
+            .unwrap_or_default();
+        let series: Vec<Series> = names
+            .iter()
+            .map(|n| Series {
+                name: n.clone(),
+                values: st
+                    .datasets
+                    .iter()
+                    .map(|d| {
+                        d.rows
+                            .iter()
+                            .find(|r| &r.renderer == n)
+                            .and_then(|r| r.median_ms)
+                    })
+                    .collect(),
+            })
+            .collect();
+        let g = &st.setting;
+        let file = format!("peers_{}.png", g.name);
+        charts::grouped_bars(
+            &dir.join(&file),
+            &format!(
+                "({}) {}², step {}, {}: median ms/frame (log scale)",
+                g.name,
+                g.size,
+                g.step_voxels,
+                if g.shading { "shaded" } else { "unshaded" }
+            ),
+            "ms per frame",
+            &groups,
+            &series,
+            true,
+        )?;
+        files.push(file);
+    }
+    Ok(files)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::sync::Arc;
+    use volcast::transfer::TransferFunction;
+    use volcast::{Lighting, Volume};
+
+    #[test]
+    fn load_command_carries_what_vtk_needs() {
+        let v = Volume::new(
+            [4, 3, 2],
+            VoxelData::U8((0..24).map(|i| i as u8 * 10).collect()),
+        )
+        .unwrap()
+        .with_spacing([0.5, 1.0, 2.0])
+        .unwrap();
+        let tf = TransferFunction::new(
+            "r",
+            Domain::Relative,
+            vec![[0.0, 0.0, 0.0, 0.0, 0.0], [0.5, 1.0, 0.5, 0.0, 0.25]],
+        )
+        .unwrap();
+        let mut scene = Scene::new(Arc::new(v), tf);
+        scene.step_voxels = 0.5;
+        scene.lighting = Some(Lighting::default());
+        let cmd = load_command(&scene, Path::new("/x.raw"), 64, 2, &["fixed".into()]);
+        assert_eq!(cmd["dims"], json!([4, 3, 2]));
+        assert_eq!(cmd["dtype"], "uint8");
+        // Relative points become data values over the range 0..230.
+        assert_eq!(cmd["tf"][1][0], 115.0);
+        // Opacity is per smallest spacing; samples are half of it apart.
+        assert_eq!(cmd["unit_distance"], 0.5);
+        assert_eq!(cmd["sample_distance"], 0.25);
+        assert_eq!(cmd["shading"]["shininess"], 24.0);
+        assert_eq!(cmd["width"], 64);
+        scene.lighting = None;
+        let cmd = load_command(&scene, Path::new("/x.raw"), 64, 2, &[]);
+        assert!(cmd["shading"].is_null());
+    }
+
+    #[test]
+    fn the_two_settings_of_the_comparison() {
+        let s = default_settings();
+        assert_eq!(
+            (s[0].size, s[0].step_voxels, s[0].shading),
+            (256, 1.0, false)
+        );
+        assert_eq!(
+            (s[1].size, s[1].step_voxels, s[1].shading),
+            (512, 0.5, true)
+        );
+    }
+}
