@@ -4,6 +4,7 @@
 
 mod animation;
 mod args;
+mod cmd_bench;
 mod cmd_compare;
 mod cmd_fetch;
 mod cmd_info;
@@ -39,6 +40,8 @@ enum Command {
     Compare(cmd_compare::CompareArgs),
     /// Download a dataset of the Open SciVis collection, verifying its checksum.
     Fetch(cmd_fetch::FetchArgs),
+    /// Benchmarks: the paper's protocol, scaling, and the comparison with VTK.
+    Bench(cmd_bench::BenchArgs),
 }
 
 fn main() {
@@ -50,6 +53,7 @@ fn main() {
         Command::Tf(a) => cmd_tf::run(a),
         Command::Compare(a) => cmd_compare::run(a),
         Command::Fetch(a) => cmd_fetch::run(a),
+        Command::Bench(a) => cmd_bench::run(a),
     };
     match result {
         Ok(code) => std::process::exit(code),
