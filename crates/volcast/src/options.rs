@@ -149,7 +149,7 @@ pub struct RenderOptions {
 impl Default for RenderOptions {
     fn default() -> RenderOptions {
         RenderOptions {
-            engine: EngineKind::Reference,
+            engine: EngineKind::Streaming,
             threads: None,
             early_termination: Some(0.99),
             tile_size: 16,

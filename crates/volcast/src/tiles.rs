@@ -16,6 +16,20 @@ pub struct Tile {
     pub h: u32,
 }
 
+/// The default tile side (the paper's 16 × 16).
+pub const DEFAULT_TILE: u32 = 16;
+
+/// The tile side a frame uses: `requested`, except that the default on an image smaller
+/// than one default tile shrinks to the image (a tiny preview is not a user error; an
+/// explicit tile larger than the image is, and [`tiles_in_z_order`] refuses it).
+pub fn effective_tile(requested: u32, width: u32, height: u32) -> u32 {
+    if requested == DEFAULT_TILE {
+        requested.min(width.max(height))
+    } else {
+        requested
+    }
+}
+
 /// Interleaves the bits of `x` and `y` (x in the even bits).
 pub fn morton(x: u32, y: u32) -> u64 {
     fn spread(v: u32) -> u64 {
@@ -127,6 +141,9 @@ mod tests {
         assert_eq!(t.iter().map(|t| t.w * t.h).sum::<u32>(), 200);
         assert!(tiles_in_z_order(20, 10, 0).is_err());
         assert!(tiles_in_z_order(20, 10, 21).is_err());
+        assert_eq!(effective_tile(16, 5, 3), 5);
+        assert_eq!(effective_tile(16, 50, 3), 16);
+        assert_eq!(effective_tile(21, 20, 10), 21);
     }
 
     #[test]

@@ -17,7 +17,7 @@ use crate::ray::sample_span;
 use crate::scene::Scene;
 use crate::segments::push_range;
 use crate::stats::Stats;
-use crate::tiles::tiles_in_z_order;
+use crate::tiles::{effective_tile, tiles_in_z_order};
 use crate::VolcastError;
 
 /// Renders one frame on the current rayon pool.
@@ -30,7 +30,11 @@ pub fn render(
 ) -> Result<(Frame, Stats), VolcastError> {
     let start = Instant::now();
     options.validate()?;
-    let tiles = tiles_in_z_order(camera.width(), camera.height(), options.tile_size)?;
+    let tiles = tiles_in_z_order(
+        camera.width(),
+        camera.height(),
+        effective_tile(options.tile_size, camera.width(), camera.height()),
+    )?;
     let geo = Geometry::new(&scene.volume, occ, camera, scene.step());
     let counters = [(); 6].map(|_| AtomicU64::new(0));
     let rendered: Vec<Vec<[f32; 4]>> = tiles

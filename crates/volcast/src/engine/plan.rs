@@ -12,7 +12,7 @@ use crate::ray::sample_span;
 use crate::refine::{BitTable, LeafHash};
 use crate::scene::Scene;
 use crate::segments::{merge_intervals, push_range, RayWork, TileWork, NO_TABLE};
-use crate::tiles::{tiles_in_z_order, Tile};
+use crate::tiles::{effective_tile, tiles_in_z_order, Tile};
 use crate::VolcastError;
 
 /// Frustum corners sit this far (in pixels) outside the subtile's outermost pixel
@@ -48,7 +48,8 @@ impl<'a> FramePlan<'a> {
         approximate: bool,
     ) -> Result<FramePlan<'a>, VolcastError> {
         options.validate()?;
-        let tiles = tiles_in_z_order(camera.width(), camera.height(), options.tile_size)?;
+        let tile = effective_tile(options.tile_size, camera.width(), camera.height());
+        let tiles = tiles_in_z_order(camera.width(), camera.height(), tile)?;
         let volume = &*scene.volume;
         let requested = if approximate { options.k } else { 1 };
         let mut k = choose_k(volume, camera, occ.leaf_size, requested);
@@ -61,9 +62,9 @@ impl<'a> FramePlan<'a> {
             k.k = requested;
             k.fallback = false;
         }
-        if k.k > 1 && k.k > options.tile_size {
+        if k.k > 1 && k.k > tile {
             // A subtile never crosses a tile; a larger k is a tile-sized subtile.
-            k.k = options.tile_size;
+            k.k = tile.max(1);
         }
         let hash = (k.k > 1 && options.refine)
             .then(|| LeafHash::new(options.hash_seed, options.hash_bits));
