@@ -122,6 +122,9 @@ pub fn from_bytes(path: &Path, bytes: &[u8], options: &LoadOptions) -> Result<Lo
     } else {
         [sizes[1], sizes[0], 1]
     };
+    if !descr.is_ascii() {
+        return Err(err(format!(".npy dtype '{descr}' is not supported")));
+    }
     let (order, kind) = descr.split_at(descr.len().min(1));
     let (big_endian, kind) = match order {
         "<" | "|" | "=" => (false, kind),

@@ -160,7 +160,11 @@ fn b64_block(ctx: &Ctx, text: &[u8], want: u64) -> Result<Vec<u8>, IoError> {
     if clean.len() < first {
         return Err(ctx.err("VTK base64 data is truncated"));
     }
-    let nb = ctx.word(&dec(&clean[..first])?);
+    let head = dec(&clean[..first])?;
+    if head.len() < h {
+        return Err(ctx.err("VTK base64 block header is damaged"));
+    }
+    let nb = ctx.word(&head);
     if nb > clean.len() as u64 {
         return Err(ctx.err(format!(
             "VTK compressed header claims {nb} blocks, more than the data could hold"
