@@ -32,7 +32,7 @@
   const sentAt = new Map(); // id -> time sent, for round-trip times
   const viewer = {
     state, frames: 0, fullFrames: 0, lastHeader: null, errors: [], saves: 0,
-    lastSaveRequest: null, connected: false,
+    lastSaveRequest: null, lastSent: 0, connected: false,
   };
   window.volcastViewer = viewer;
 
@@ -80,6 +80,7 @@
     };
     if (state.engine) msg.engine = state.engine;
     if (state.tf) msg.tf = state.tf; else msg.preset = state.preset;
+    if (purpose === "view") viewer.lastSent = msg.id;
     sentAt.set(msg.id, performance.now());
     if (sentAt.size > 500) sentAt.delete(sentAt.keys().next().value);
     ws.send(JSON.stringify(msg));
