@@ -118,6 +118,16 @@ impl PyTransferFunction {
         })
     }
 
+    /// A ParaView colour map / transfer function export (JSON with `RGBPoints` and
+    /// opacity `Points`), as `volcast render --tf file.json` reads it.
+    #[staticmethod]
+    fn from_paraview(path: std::path::PathBuf) -> PyResult<PyTransferFunction> {
+        let spec = path.to_string_lossy().into_owned();
+        Ok(PyTransferFunction {
+            inner: volcast_io::load_transfer_function(&spec).map_err(errors::io)?,
+        })
+    }
+
     /// The JSON form (what `from_json` and `volcast render --tf file.json` read).
     fn to_json(&self) -> String {
         self.inner.to_json()

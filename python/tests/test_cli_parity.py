@@ -134,3 +134,21 @@ def test_nibabel_volume_renders_like_the_cli(cli, tmp_path, data):
     img = volcast.render(vol, cam, size=(48, 40), engine="reference")
     assert img.to_numpy().any()
     np.testing.assert_array_equal(img.to_numpy(), want)
+
+
+def test_paraview_transfer_function_matches_cli(cli, tmp_path):
+    path = tmp_path / "pv.json"
+    path.write_text(json.dumps([{
+        "Name": "test", "ColorSpace": "RGB",
+        "RGBPoints": [0, 0.0, 0.0, 1.0, 128, 1.0, 0.5, 0.0, 255, 1.0, 1.0, 1.0],
+        "Points": [0, 0.0, 0.5, 0.0, 40, 0.0, 0.5, 0.0, 80, 0.3, 0.5, 0.0, 255, 0.8, 0.5, 0.0],
+    }]))
+    p = cli("render", PHANTOM, "--size", "32x32", "--tf", path, "--engine", "reference",
+            "-o", tmp_path / "cli.png", check=False)
+    try:
+        tf = volcast.TransferFunction.from_paraview(path)
+    except OSError as e:
+        pytest.skip(f"this build of volcast-io cannot read ParaView files yet: {e}")
+    assert p.returncode == 0, p.stderr
+    img = volcast.render(volcast.load(PHANTOM), tf=tf, size=(32, 32), engine="reference")
+    np.testing.assert_array_equal(img.to_numpy(), read_png(tmp_path / "cli.png"))

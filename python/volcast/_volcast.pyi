@@ -106,6 +106,9 @@ class TransferFunction:
     def from_json(text: str) -> "TransferFunction":
         """volcast's JSON form ``{"name", "domain", "points": [[v, r, g, b, a], ...]}``."""
     @staticmethod
+    def from_paraview(path: StrPath) -> "TransferFunction":
+        """A ParaView colour-map / transfer-function JSON export (RGBPoints, Points)."""
+    @staticmethod
     def load(spec: str) -> "TransferFunction":
         """A preset name or a JSON file path, as ``volcast render --tf`` takes it."""
     def to_json(self) -> str: ...
