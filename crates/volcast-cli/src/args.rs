@@ -21,6 +21,9 @@ pub struct VolumeArgs {
     /// Voxel spacing X,Y,Z (overrides the file's).
     #[arg(long, value_name = "X,Y,Z")]
     pub spacing: Option<String>,
+    /// Which DICOM series to read from a folder holding several (number or UID).
+    #[arg(long)]
+    pub series: Option<String>,
 }
 
 fn parse_triple<T: std::str::FromStr>(flag: &str, s: &str) -> Result<[T; 3]> {
@@ -70,6 +73,7 @@ impl VolumeArgs {
             dims,
             voxel_type,
             spacing,
+            series: self.series.clone(),
             ..LoadOptions::default()
         })
     }

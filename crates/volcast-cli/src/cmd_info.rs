@@ -25,7 +25,15 @@ pub fn run(a: InfoArgs) -> Result<i32> {
     println!("file       {}", a.input);
     println!("format     {}", loaded.format);
     println!("dims       {x}x{y}x{z}");
-    println!("type       {}", v.voxel_type().name());
+    if loaded.stored_type.is_empty() || loaded.stored_type == v.voxel_type().name() {
+        println!("type       {}", v.voxel_type().name());
+    } else {
+        println!(
+            "type       {} (stored as {})",
+            v.voxel_type().name(),
+            loaded.stored_type
+        );
+    }
     for note in &loaded.notes {
         println!("note       {note}");
     }
@@ -39,6 +47,9 @@ pub fn run(a: InfoArgs) -> Result<i32> {
         fmt(d.cols[1]),
         fmt(d.cols[2])
     );
+    if !loaded.orientation.is_empty() {
+        println!("orientation {}", loaded.orientation);
+    }
     println!("voxels     {}", v.voxel_count());
     println!("bytes      {}", v.size_bytes());
     println!("range      {lo} .. {hi}");

@@ -193,3 +193,64 @@ fn orbit_writes_a_sequence_and_an_animation() {
     assert_eq!(actl.num_frames, 4);
     fails_cleanly(&["orbit", "--frames", "0"], "--frames 0");
 }
+
+#[test]
+fn fetch_downloads_from_a_loopback_mirror_and_verifies() {
+    let Some(data) = shared_data() else { return };
+    let paper = data.join("paper");
+    // A loopback HTTP server over a copy of the collection's files.
+    let listener = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let port = listener.local_addr().unwrap().port();
+    drop(listener);
+    let Ok(mut server) = Command::new("python3")
+        .args([
+            "-m",
+            "http.server",
+            &port.to_string(),
+            "--bind",
+            "127.0.0.1",
+        ])
+        .current_dir(&paper)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+    else {
+        eprintln!("skipping: python3 is not available for the loopback server");
+        return;
+    };
+    let base = format!("http://127.0.0.1:{port}/");
+    let dir = tempfile::tempdir().unwrap();
+    let args = [
+        "fetch",
+        "fuel",
+        "--cache",
+        "cache",
+        "--base-url",
+        base.as_str(),
+    ];
+    let mut out = volcast(&args, dir.path());
+    for _ in 0..50 {
+        if out.status.success() {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(100)); // server still starting
+        out = volcast(&args, dir.path());
+    }
+    let again = volcast(&args, dir.path());
+    let unknown = volcast(&["fetch", "teapot", "--cache", "cache"], dir.path());
+    server.kill().ok();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(String::from_utf8_lossy(&out.stdout).contains("sha512 verified"));
+    let got = std::fs::read(dir.path().join("cache/fuel_64x64x64_uint8.raw")).unwrap();
+    assert_eq!(
+        got,
+        std::fs::read(paper.join("fuel_64x64x64_uint8.raw")).unwrap()
+    );
+    assert!(String::from_utf8_lossy(&again.stdout).contains("already in the cache"));
+    assert_eq!(unknown.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&unknown.stderr).contains("unknown dataset"));
+}
