@@ -237,6 +237,49 @@ unsafe fn lookup(m: Mask, i: __m256i, w: __m256, t: *const f32) -> __m256 {
     lerp(a, b, w)
 }
 
+/// Entries `i` and `i + 1` of a 32-bit table with two 64-bit gathers (half the element
+/// loads of two 32-bit gathers), split into (entry i, entry i + 1).
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+unsafe fn gather_pairs(m: Mask, i: __m256i, t: *const u32) -> (__m256, __m256) {
+    let z = _mm256_setzero_si256();
+    let mlo = _mm256_cvtepi32_epi64(_mm256_castsi256_si128(m));
+    let mhi = _mm256_cvtepi32_epi64(_mm256_extracti128_si256::<1>(m));
+    let lo = _mm256_mask_i32gather_epi64::<4>(z, t as *const _, _mm256_castsi256_si128(i), mlo);
+    let hi =
+        _mm256_mask_i32gather_epi64::<4>(z, t as *const _, _mm256_extracti128_si256::<1>(i), mhi);
+    let (lo, hi) = (_mm256_castsi256_ps(lo), _mm256_castsi256_ps(hi));
+    let fix = |x: __m256| _mm256_castpd_ps(_mm256_permute4x64_pd::<0xD8>(_mm256_castps_pd(x)));
+    (
+        fix(_mm256_shuffle_ps::<0b10_00_10_00>(lo, hi)),
+        fix(_mm256_shuffle_ps::<0b11_01_11_01>(lo, hi)),
+    )
+}
+
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+unsafe fn lookup_alpha(m: Mask, i: __m256i, w: __m256, t: *const f32) -> __m256 {
+    let (a, b) = gather_pairs(m, i, t as *const u32);
+    lerp(a, b, w)
+}
+
+/// Straight colour from the packed 10-10-10 table.
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+unsafe fn lookup_rgb(m: Mask, i: __m256i, w: __m256, t: *const u32) -> [__m256; 3] {
+    let (a, b) = gather_pairs(m, i, t);
+    let (a, b) = (_mm256_castps_si256(a), _mm256_castps_si256(b));
+    let q = _mm256_set1_epi32(1023);
+    let unit = _mm256_set1_ps(1.0 / 1023.0);
+    let ch = |x: __m256i, s: i32| {
+        _mm256_cvtepi32_ps(_mm256_and_si256(
+            _mm256_srlv_epi32(x, _mm256_set1_epi32(s)),
+            q,
+        ))
+    };
+    [0, 10, 20].map(|s| _mm256_mul_ps(lerp(ch(a, s), ch(b, s), w), unit))
+}
+
 #[target_feature(enable = "avx2,fma")]
 #[inline]
 unsafe fn filter_keep(f: &Filter, m: Mask, c: [__m256i; 3]) -> Mask {
@@ -401,12 +444,7 @@ unsafe fn run<const K: u8>(
     let mut trans = one;
     let mut acc = [zero; 3];
     let mut best = _mm256_set1_ps(f32::NEG_INFINITY);
-    let chan = [
-        sh.chan[0].as_ptr(),
-        sh.chan[1].as_ptr(),
-        sh.chan[2].as_ptr(),
-        sh.chan[3].as_ptr(),
-    ];
+    let chan = [sh.chan[3].as_ptr(); 4];
     let lo = _mm256_set1_ps(sh.lo);
     let scale = _mm256_set1_ps(sh.scale);
     let dvr = sh.mode == Mode::Dvr;
@@ -456,7 +494,7 @@ unsafe fn run<const K: u8>(
             (LUT_SIZE - 1) as f32,
             (LUT_SIZE - 2) as i32,
         );
-        let alpha = lookup(m, ti, tw, chan[3]);
+        let alpha = lookup_alpha(m, ti, tw, chan[3]);
         let am = _mm256_and_si256(
             m,
             _mm256_castps_si256(_mm256_cmp_ps::<_CMP_GT_OQ>(alpha, zero)),
@@ -464,11 +502,7 @@ unsafe fn run<const K: u8>(
         if bits(am) == 0 {
             continue;
         }
-        let mut rgb = [
-            lookup(am, ti, tw, chan[0]),
-            lookup(am, ti, tw, chan[1]),
-            lookup(am, ti, tw, chan[2]),
-        ];
+        let mut rgb = lookup_rgb(am, ti, tw, sh.rgb10.as_ptr());
         if sh.light.is_some() {
             rgb = shade::<K>(sh, g, v, am, p, c, f, to_eye, rgb);
         }

@@ -235,6 +235,51 @@ unsafe fn lookup(m: __mmask16, i: __m512i, w: __m512, t: *const f32) -> __m512 {
     lerp(a, b, w)
 }
 
+/// Entries `i` and `i + 1` of a 32-bit table for 16 lanes with two 64-bit gathers
+/// (half the element loads of two 32-bit gathers), split into (entry i, entry i + 1).
+#[target_feature(enable = "avx512f,avx2,fma")]
+#[inline]
+unsafe fn gather_pairs(m: __mmask16, i: __m512i, t: *const u32) -> (__m512i, __m512i) {
+    let z = _mm512_setzero_si512();
+    let lo = _mm512_mask_i32gather_epi64::<4>(z, m as u8, _mm512_castsi512_si256(i), t as *const _);
+    let hi = _mm512_mask_i32gather_epi64::<4>(
+        z,
+        (m >> 8) as u8,
+        _mm512_extracti64x4_epi64::<1>(i),
+        t as *const _,
+    );
+    let even = _mm512_setr_epi32(0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30);
+    let odd = _mm512_setr_epi32(1, 3, 5, 7, 9, 11, 13, 15, 17, 19, 21, 23, 25, 27, 29, 31);
+    (
+        _mm512_permutex2var_epi32(lo, even, hi),
+        _mm512_permutex2var_epi32(lo, odd, hi),
+    )
+}
+
+/// Opacity at table position `(i, w)`.
+#[target_feature(enable = "avx512f,avx2,fma")]
+#[inline]
+unsafe fn lookup_alpha(m: __mmask16, i: __m512i, w: __m512, t: *const f32) -> __m512 {
+    let (a, b) = gather_pairs(m, i, t as *const u32);
+    lerp(_mm512_castsi512_ps(a), _mm512_castsi512_ps(b), w)
+}
+
+/// Straight colour at table position `(i, w)` from the packed 10-10-10 table.
+#[target_feature(enable = "avx512f,avx2,fma")]
+#[inline]
+unsafe fn lookup_rgb(m: __mmask16, i: __m512i, w: __m512, t: *const u32) -> [__m512; 3] {
+    let (a, b) = gather_pairs(m, i, t);
+    let q = _mm512_set1_epi32(1023);
+    let unit = _mm512_set1_ps(1.0 / 1023.0);
+    let ch = |x: __m512i, s: u32| {
+        _mm512_cvtepi32_ps(_mm512_and_si512(
+            _mm512_srlv_epi32(x, _mm512_set1_epi32(s as i32)),
+            q,
+        ))
+    };
+    [0, 10, 20].map(|s| _mm512_mul_ps(lerp(ch(a, s), ch(b, s), w), unit))
+}
+
 /// Slots of the refining hash for cells `c`; lanes whose bit is set.
 #[target_feature(enable = "avx512f,avx2,fma")]
 #[inline]
@@ -382,12 +427,7 @@ unsafe fn run<const K: u8>(
     let mut trans = one;
     let mut acc = [zero; 3];
     let mut best = _mm512_set1_ps(f32::NEG_INFINITY);
-    let chan = [
-        sh.chan[0].as_ptr(),
-        sh.chan[1].as_ptr(),
-        sh.chan[2].as_ptr(),
-        sh.chan[3].as_ptr(),
-    ];
+    let chan = [sh.chan[3].as_ptr(); 4];
     let lo = _mm512_set1_ps(sh.lo);
     let scale = _mm512_set1_ps(sh.scale);
     let dvr = sh.mode == Mode::Dvr;
@@ -434,16 +474,12 @@ unsafe fn run<const K: u8>(
             (LUT_SIZE - 1) as f32,
             (LUT_SIZE - 2) as i32,
         );
-        let alpha = lookup(m, ti, tw, chan[3]);
+        let alpha = lookup_alpha(m, ti, tw, chan[3]);
         let am = _mm512_mask_cmp_ps_mask::<_CMP_GT_OQ>(m, alpha, zero);
         if am == 0 {
             continue;
         }
-        let mut rgb = [
-            lookup(am, ti, tw, chan[0]),
-            lookup(am, ti, tw, chan[1]),
-            lookup(am, ti, tw, chan[2]),
-        ];
+        let mut rgb = lookup_rgb(am, ti, tw, sh.rgb10.as_ptr());
         if sh.light.is_some() {
             rgb = shade::<K>(sh, g, v, am, p, c, f, to_eye, rgb);
         }

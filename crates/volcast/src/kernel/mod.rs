@@ -22,6 +22,7 @@ use crate::ray::{index_point, RaySpan};
 use crate::refine::{BitTable, LeafHash, HASH_PRIME};
 use crate::scene::{Mode, Scene};
 use crate::shading::MIN_GRADIENT;
+use crate::transfer::LUT_SIZE;
 
 #[cfg(target_arch = "x86_64")]
 mod avx2;
@@ -104,6 +105,10 @@ pub(crate) struct Shared {
     pub scale: f32,
     /// Red, green, blue and step-corrected opacity, one array each (`LUT_SIZE` + 1).
     pub chan: [Vec<f32>; 4],
+    /// The colour channels packed 10-10-10 bits (`r | g << 10 | b << 20`, units of
+    /// 1/1023) for the SIMD paths: one 64-bit gather fetches entries `i` and `i + 1`.
+    /// The quantisation moves a composited channel by at most 0.5/1023.
+    pub rgb10: Vec<u32>,
     pub light: Option<LightF32>,
     /// Stop once the transmittance falls to this (`1 − threshold`).
     pub t_min: Option<f32>,
@@ -339,6 +344,12 @@ impl<'a> KernelContext<'a> {
             mode: scene.mode,
             lo: table.lo as f32,
             scale: table.scale() as f32,
+            rgb10: (0..=LUT_SIZE)
+                .map(|i| {
+                    let q = |c: usize| (chan[c][i].clamp(0.0, 1.0) * 1023.0).round() as u32;
+                    q(0) | q(1) << 10 | q(2) << 20
+                })
+                .collect(),
             chan,
             light: scene.lighting.as_ref().map(LightF32::new),
             t_min: options.early_termination.map(|t| (1.0 - t) as f32),
