@@ -222,10 +222,174 @@ fn slice_from_object(path: &Path, obj: DefaultDicomObject) -> Result<Slice, IoEr
 }
 
 fn read_slice(path: &Path) -> Result<Slice, IoError> {
+    let bytes = format::read_file(path, format::MAX_FILE)?;
+    let body = if is_dicom_head(&bytes) {
+        &bytes[128..]
+    } else {
+        &bytes[..]
+    };
+    parse(path, body)
+}
+
+/// Parses a DICOM stream that starts at the `DICM` marker, after checking that no element
+/// declares more bytes than the stream holds (the parser allocates by declared length).
+fn parse(path: &Path, body: &[u8]) -> Result<Slice, IoError> {
+    check_lengths(body).map_err(|m| derr(path, format!("not a readable DICOM file: {m}")))?;
     let obj = OpenFileOptions::new()
-        .open_file(path)
+        .read_preamble(dicom_object::file::ReadPreamble::Never)
+        .from_reader(body)
         .map_err(|e| derr(path, format!("not a readable DICOM file: {e}")))?;
     slice_from_object(path, obj)
+}
+
+fn rd16(b: &[u8], i: usize, be: bool) -> u16 {
+    if be {
+        u16::from_be_bytes([b[i], b[i + 1]])
+    } else {
+        u16::from_le_bytes([b[i], b[i + 1]])
+    }
+}
+
+fn rd32(b: &[u8], i: usize, be: bool) -> u32 {
+    let a = [b[i], b[i + 1], b[i + 2], b[i + 3]];
+    if be {
+        u32::from_be_bytes(a)
+    } else {
+        u32::from_le_bytes(a)
+    }
+}
+
+/// Walks the element headers of a DICOM stream (from `DICM`): every defined length must
+/// fit in what is left of its container. Sequences and items are entered; the fragments of
+/// encapsulated pixel data are skipped by their (checked) lengths.
+fn check_lengths(b: &[u8]) -> Result<(), String> {
+    if !b.starts_with(b"DICM") {
+        return Err("no DICM marker".into());
+    }
+    let mut pos = 4usize;
+    // File meta group: explicit VR little endian.
+    let mut ts = String::new();
+    while pos + 8 <= b.len() && rd16(b, pos, false) == 0x0002 {
+        let (tag, len, hdr) = header(b, pos, true, false)?;
+        let start = pos + hdr;
+        let end = checked_end(start, len, b.len(), tag)?;
+        if tag == (0x0002, 0x0010) {
+            ts = String::from_utf8_lossy(&b[start..end])
+                .trim_end_matches(['\0', ' '])
+                .to_string();
+        }
+        pos = end;
+    }
+    let (explicit, be) = match ts.as_str() {
+        "1.2.840.10008.1.2" => (false, false),
+        "1.2.840.10008.1.2.2" => (true, true),
+        "1.2.840.10008.1.2.1.99" => {
+            return Err("the deflated transfer syntax is not supported".into())
+        }
+        _ => (true, false),
+    };
+    // Containers: (end, inside encapsulated pixel data).
+    let mut stack: Vec<(usize, bool)> = vec![(b.len(), false)];
+    while let Some(&(end, in_pixels)) = stack.last() {
+        if pos >= end {
+            stack.pop();
+            continue;
+        }
+        if pos + 8 > end {
+            return Err(format!("element header truncated at byte {}", pos + 128));
+        }
+        let group = rd16(b, pos, be);
+        if group == 0xFFFE {
+            // Item, item delimiter, sequence delimiter: tag + 4-byte length, no VR.
+            let el = rd16(b, pos + 2, be);
+            let len = rd32(b, pos + 4, be);
+            pos += 8;
+            match el {
+                0xE000 if len != u32::MAX => {
+                    let e = checked_end(pos, len, end, (group, el))?;
+                    if in_pixels {
+                        pos = e;
+                    } else {
+                        stack.push((e, false));
+                    }
+                }
+                0xE0DD if in_pixels => {
+                    stack.pop();
+                }
+                _ => {}
+            }
+            continue;
+        }
+        let (tag, len, hdr) = header(b, pos, explicit, be)?;
+        let vr_sq = explicit && &b[pos + 4..pos + 6] == b"SQ";
+        pos += hdr;
+        if len == u32::MAX {
+            // Undefined length: a sequence (walked in place) or encapsulated pixel data.
+            if tag == (0x7FE0, 0x0010) {
+                stack.push((end, true));
+            }
+            continue;
+        }
+        let e = checked_end(pos, len, end, tag)?;
+        if vr_sq {
+            stack.push((e, false));
+        } else {
+            pos = e;
+        }
+    }
+    Ok(())
+}
+
+fn checked_end(start: usize, len: u32, limit: usize, tag: (u16, u16)) -> Result<usize, String> {
+    let e = start as u64 + len as u64;
+    if e > limit as u64 {
+        return Err(format!(
+            "element ({:04X},{:04X}) declares {len} bytes but only {} remain",
+            tag.0,
+            tag.1,
+            limit.saturating_sub(start)
+        ));
+    }
+    Ok(e as usize)
+}
+
+/// (tag, length, header size) of the element at `pos`.
+fn header(
+    b: &[u8],
+    pos: usize,
+    explicit: bool,
+    be: bool,
+) -> Result<((u16, u16), u32, usize), String> {
+    if pos + 8 > b.len() {
+        return Err(format!("element header truncated at byte {}", pos + 128));
+    }
+    let tag = (rd16(b, pos, be), rd16(b, pos + 2, be));
+    if !explicit {
+        return Ok((tag, rd32(b, pos + 4, be), 8));
+    }
+    let long = matches!(
+        &b[pos + 4..pos + 6],
+        b"OB"
+            | b"OD"
+            | b"OF"
+            | b"OL"
+            | b"OV"
+            | b"OW"
+            | b"SQ"
+            | b"UC"
+            | b"UN"
+            | b"UR"
+            | b"UT"
+            | b"SV"
+            | b"UV"
+    );
+    if !long {
+        return Ok((tag, rd16(b, pos + 6, be) as u32, 8));
+    }
+    if pos + 12 > b.len() {
+        return Err(format!("element header truncated at byte {}", pos + 128));
+    }
+    Ok((tag, rd32(b, pos + 8, be), 12))
 }
 
 /// Reads one DICOM file held in memory (with or without the 128-byte preamble).
@@ -235,11 +399,7 @@ pub fn from_bytes(path: &Path, bytes: &[u8], options: &LoadOptions) -> Result<Lo
     } else {
         bytes
     };
-    let obj = OpenFileOptions::new()
-        .read_preamble(dicom_object::file::ReadPreamble::Never)
-        .from_reader(body)
-        .map_err(|e| derr(path, format!("not a readable DICOM file: {e}")))?;
-    let s = slice_from_object(path, obj)?;
+    let s = parse(path, body)?;
     assemble(path, vec![s], 0, options)
 }
 

@@ -59,3 +59,15 @@ fn specific_problems_are_named() {
     assert!(err("bad-block-count.vti").contains("blocks"));
     assert!(err("truncated-block.vti").contains("truncated"));
 }
+
+#[test]
+fn fuzz_found_dicom_element_length_is_checked_before_parsing() {
+    // Found by the `dicom` fuzz target: an element declaring ~3 GB made the DICOM parser
+    // allocate that much up front. Lengths are now checked against the bytes left.
+    let f = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../tests/malformed/fuzz-dicom-huge-element.dcm");
+    let e = load(f.to_str().unwrap(), &LoadOptions::default())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("declares") && e.contains("remain"), "{e}");
+}
