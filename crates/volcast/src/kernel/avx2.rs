@@ -33,6 +33,8 @@ struct Geo {
     dz: __m256i,
     dyz: __m256i,
     tables: Option<[*const u32; 3]>,
+    /// Power-of-two bricks: shift, side − 1, and per-axis brick stride and row length.
+    shape: Option<(__m128i, __m256i, [__m256i; 3], [__m256i; 3])>,
     safe: __m256i,
     check: bool,
     ptr: *const u8,
@@ -69,6 +71,14 @@ pub(crate) unsafe fn render(
         tables: v
             .tables
             .map(|t| [t[0].as_ptr(), t[1].as_ptr(), t[2].as_ptr()]),
+        shape: v.shape.map(|b| {
+            (
+                _mm_cvtsi32_si128(b.shift as i32),
+                seti((1usize << b.shift) - 1),
+                b.stride.map(seti),
+                b.row.map(seti),
+            )
+        }),
         safe: seti(v.pair_safe_max.min(i32::MAX as usize)),
         check: v.pair_check,
         ptr,
@@ -117,6 +127,15 @@ unsafe fn gather_f32(m: Mask, idx: __m256i, table: *const f32) -> __m256 {
 #[target_feature(enable = "avx2,fma")]
 #[inline]
 unsafe fn offset(g: &Geo, m: Mask, c: [__m256i; 3]) -> __m256i {
+    if let Some((shift, low, stride, row)) = g.shape {
+        let axis = |a: usize| {
+            _mm256_add_epi32(
+                _mm256_mullo_epi32(_mm256_srl_epi32(c[a], shift), stride[a]),
+                _mm256_mullo_epi32(_mm256_and_si256(c[a], low), row[a]),
+            )
+        };
+        return _mm256_add_epi32(axis(0), _mm256_add_epi32(axis(1), axis(2)));
+    }
     match g.tables {
         Some(t) => _mm256_add_epi32(
             _mm256_add_epi32(gather_u32(m, c[0], t[0]), gather_u32(m, c[1], t[1])),

@@ -36,6 +36,8 @@ struct Geo {
     dz: __m512i,
     dyz: __m512i,
     tables: Option<[*const u32; 3]>,
+    /// Power-of-two bricks: shift, side − 1, and per-axis brick stride and row length.
+    shape: Option<(__m128i, __m512i, [__m512i; 3], [__m512i; 3])>,
     safe: __m512i,
     check: bool,
     ptr: *const u8,
@@ -72,6 +74,14 @@ pub(crate) unsafe fn render(
         tables: v
             .tables
             .map(|t| [t[0].as_ptr(), t[1].as_ptr(), t[2].as_ptr()]),
+        shape: v.shape.map(|b| {
+            (
+                _mm_cvtsi32_si128(b.shift as i32),
+                seti((1usize << b.shift) - 1),
+                b.stride.map(seti),
+                b.row.map(seti),
+            )
+        }),
         safe: seti(v.pair_safe_max.min(i32::MAX as usize)),
         check: v.pair_check,
         ptr,
@@ -111,6 +121,15 @@ unsafe fn gather_f32(m: __mmask16, idx: __m512i, table: *const f32) -> __m512 {
 #[target_feature(enable = "avx512f,avx2,fma")]
 #[inline]
 unsafe fn offset(g: &Geo, m: __mmask16, c: [__m512i; 3]) -> __m512i {
+    if let Some((shift, low, stride, row)) = g.shape {
+        let axis = |a: usize| {
+            _mm512_add_epi32(
+                _mm512_mullo_epi32(_mm512_srl_epi32(c[a], shift), stride[a]),
+                _mm512_mullo_epi32(_mm512_and_si512(c[a], low), row[a]),
+            )
+        };
+        return _mm512_add_epi32(axis(0), _mm512_add_epi32(axis(1), axis(2)));
+    }
     match g.tables {
         Some(t) => _mm512_add_epi32(
             _mm512_add_epi32(gather_u32(m, c[0], t[0]), gather_u32(m, c[1], t[1])),

@@ -29,6 +29,8 @@ enum Storage {
     Bricked {
         data: VoxelData,
         brick: usize,
+        /// Bricks per axis.
+        count: [usize; 3],
         /// Offset of the lower corner of cell `i` along x, y, z (summed per sample).
         tables: [Vec<u32>; 3],
     },
@@ -61,6 +63,9 @@ pub(crate) struct View<'a> {
     pub delta: [usize; 3],
     /// Bricked: per-axis tables of cell offsets; linear: `None` (offset = i + nx·j + nx·ny·k).
     pub tables: Option<&'a [Vec<u32>; 3]>,
+    /// Bricked with a power-of-two side: the offset arithmetic of [`BrickShape`] (the
+    /// SIMD paths compute it instead of reading the tables).
+    pub shape: Option<BrickShape>,
     /// Largest lower-corner-of-a-row offset from which reading two adjacent voxels as one
     /// 32-bit word stays inside the array.
     pub pair_safe_max: usize,
@@ -68,6 +73,15 @@ pub(crate) struct View<'a> {
     pub simd_ok: bool,
     /// Whether `pair_safe_max` is below some valid offset (then SIMD must check).
     pub pair_check: bool,
+}
+
+/// Cell offsets of a bricked layout whose side is `1 << shift`: along each axis,
+/// `(i >> shift) · stride + (i & (side − 1)) · row`.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct BrickShape {
+    pub shift: u32,
+    pub stride: [usize; 3],
+    pub row: [usize; 3],
 }
 
 impl<'a> View<'a> {
@@ -190,6 +204,7 @@ impl VolumeLayout {
             storage: Storage::Bricked {
                 data,
                 brick: b,
+                count: nb,
                 tables,
             },
         })
@@ -250,6 +265,7 @@ impl VolumeLayout {
 
     pub(crate) fn view(&self) -> View<'_> {
         let dims = self.volume.dims();
+        let mut shape = None;
         let (data, tables, delta, len, padded) = match &self.storage {
             Storage::Linear => {
                 let delta = [
@@ -269,9 +285,17 @@ impl VolumeLayout {
                 data,
                 tables,
                 brick,
-                ..
+                count,
             } => {
                 let side = brick + 1;
+                let bvol = side * side * side;
+                if brick.is_power_of_two() {
+                    shape = Some(BrickShape {
+                        shift: brick.trailing_zeros(),
+                        stride: [bvol, count[0] * bvol, count[0] * count[1] * bvol],
+                        row: [1, side, side * side],
+                    });
+                }
                 (data, Some(tables), [1, side, side * side], data.len(), true)
             }
         };
@@ -293,6 +317,7 @@ impl VolumeLayout {
             dims,
             delta,
             tables,
+            shape,
             pair_safe_max,
             simd_ok: len <= SIMD_MAX_VOXELS,
             pair_check: !padded,
@@ -351,6 +376,24 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn brick_shape_arithmetic_equals_the_tables() {
+        let v = volume([19, 9, 12]);
+        for b in [4, 8, 16] {
+            let l = VolumeLayout::bricked(v.clone(), b).unwrap();
+            let view = l.view();
+            let s = view.shape.expect("power of two");
+            let t = view.tables.unwrap();
+            for a in 0..3 {
+                for (i, &o) in t[a].iter().enumerate() {
+                    let want = (i >> s.shift) * s.stride[a] + (i & (b - 1)) * s.row[a];
+                    assert_eq!(o as usize, want);
+                }
+            }
+        }
+        assert!(VolumeLayout::bricked(v, 5).unwrap().view().shape.is_none());
     }
 
     #[test]
