@@ -121,15 +121,20 @@ fn sweep(paper: bool) {
     }
     eprintln!(
         "sweep (paper = {paper}): {checked} fast frames, worst difference {worst}/255, \
-         {fallbacks} Prop-1 fallbacks; literal corner scheme: {} of {} opaque samples missed \
-         ({} of {} rays, {literal_views_missing} views)",
-        literal.opaque_missed, literal.opaque_samples, literal.rays_with_misses, literal.rays
+         {fallbacks} Prop-1 fallbacks"
     );
-    eprintln!(
-        "  literal with Prop. 1 enforced (views where k > 1 survived: {literal_p1_views}): {} of {} \
-         opaque samples missed ({} rays, {literal_p1_views_missing} views)",
-        literal_p1.opaque_missed, literal_p1.opaque_samples, literal_p1.rays_with_misses
-    );
+    if std::env::var_os("VOLCAST_SWEEP_LITERAL").is_some() {
+        eprintln!(
+            "  literal corner scheme, Prop. 1 not enforced: {} of {} opaque samples missed \
+             ({} of {} rays, {literal_views_missing} views)",
+            literal.opaque_missed, literal.opaque_samples, literal.rays_with_misses, literal.rays
+        );
+        eprintln!(
+            "  literal with Prop. 1 enforced (views where k > 1 survived: {literal_p1_views}): \
+             {} of {} opaque samples missed ({} rays, {literal_p1_views_missing} views)",
+            literal_p1.opaque_missed, literal_p1.opaque_samples, literal_p1.rays_with_misses
+        );
+    }
     eprintln!(
         "  conservative scheme: {} samples evaluated in empty leaves, {} of them kept by the \
          hash (false positives)",

@@ -201,6 +201,11 @@ pub fn combos() -> Vec<RenderOptions> {
     v.push(RenderOptions {
         approximation: Approximation::Frustum,
         k: 2,
+        ..base.clone()
+    });
+    // The paper's rule applied to the frustum scheme: falls back on most 64² views.
+    v.push(RenderOptions {
+        prop1: Prop1Policy::Always,
         ..base
     });
     v
