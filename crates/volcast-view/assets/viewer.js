@@ -97,7 +97,9 @@
 
   // ---------- frames ------------------------------------------------------------
   const frameTimes = [];
+  let received = 0, drawn = 0; // frames decode asynchronously: never draw an older one last
   async function onFrame(buf) {
+    const seq = ++received;
     const view = new DataView(buf);
     const n = view.getUint32(0, false);
     const header = JSON.parse(new TextDecoder().decode(new Uint8Array(buf, 4, n)));
@@ -109,6 +111,8 @@
       return;
     }
     const bmp = await createImageBitmap(blob);
+    if (seq < drawn) { bmp.close(); return; }
+    drawn = seq;
     ctx.imageSmoothingEnabled = true;
     ctx.imageSmoothingQuality = "high";
     ctx.drawImage(bmp, 0, 0, canvas.width, canvas.height);

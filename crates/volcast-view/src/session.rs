@@ -21,8 +21,9 @@ use crate::protocol::{self, ClientMsg, FrameHeader, Purpose, Quality, RenderRequ
 use crate::{log, ServerError, ServerState};
 
 /// Outgoing messages waiting for the socket; senders wait for room, so a client that
-/// does not read stops being read (TCP back-pressure) instead of growing a queue.
-const OUT_QUEUE: usize = 8;
+/// does not read stops being read (TCP back-pressure) instead of growing a queue, and at
+/// most this many encoded frames wait per connection.
+const OUT_QUEUE: usize = 2;
 /// Save requests waiting; more are refused with an error.
 const SAVE_QUEUE: usize = 2;
 /// Log lines about bad messages per connection before they are only counted.
