@@ -395,3 +395,40 @@ fn stats_describe_the_frame() {
     let (_, s) = r.render(&scene, &close, &literal).unwrap();
     assert!(s.k_used == 1 && s.proposition1_fallbacks == 1);
 }
+
+#[test]
+fn anisotropic_spacing_and_oblique_orientation() {
+    let base = shepp_logan(28);
+    let VoxelData::U8(d) = base.data().clone() else {
+        unreachable!()
+    };
+    let v = Arc::new(
+        Volume::new([28, 28, 28], VoxelData::U8(d))
+            .unwrap()
+            .with_spacing([0.6, 1.3, 2.1])
+            .unwrap()
+            .with_origin([10.0, -4.0, 3.0])
+            .unwrap()
+            .with_direction([[0.8, 0.6, 0.0], [-0.6, 0.8, 0.1], [0.0, 0.0, 1.0]])
+            .unwrap(),
+    );
+    let scene = Scene::new(v.clone(), preset("shepp-logan").unwrap());
+    let mut rng = Rng(4242);
+    for i in 0..10 {
+        let cam = Camera::orbit(&v, &view(&mut rng, i), 40, 36).unwrap();
+        check_all(&scene, &cam, &format!("anisotropic view {i}"));
+        let mut r = Renderer::new();
+        let o = RenderOptions {
+            k: 4,
+            prop1: Prop1Policy::Never,
+            ..opts(EngineKind::Streaming)
+        };
+        let occ = r.occupancy(&scene, &o).unwrap();
+        let a = volcast::engine::audit::audit(&scene, &cam, &o, &occ).unwrap();
+        assert_eq!(
+            (a.opaque_missed, a.occupied_missed),
+            (0, 0),
+            "view {i}: {a:?}"
+        );
+    }
+}
