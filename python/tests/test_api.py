@@ -106,3 +106,20 @@ def test_renderer_second_view_is_measured(capsys):
             f"{times[0]:.1f} ms, second {times[1]:.1f} ms, third {times[2]:.1f} ms; "
             f"fresh render() calls {fresh[0]:.1f} / {fresh[1]:.1f} ms"
         )
+
+
+def test_type_stubs_cover_the_native_module():
+    import ast
+    from pathlib import Path
+
+    pkg = Path(volcast.__file__).parent
+    assert (pkg / "py.typed").exists()
+    stub = ast.parse((pkg / "_volcast.pyi").read_text())
+    defined = {n.name for n in stub.body if isinstance(n, (ast.ClassDef, ast.FunctionDef))}
+    public = [n for n in vars(volcast._volcast) if not n.startswith("_") and n != "DEFAULT_ENGINE"]
+    assert sorted(set(public) - defined) == []
+    for cls in (n for n in stub.body if isinstance(n, ast.ClassDef)):
+        real = getattr(volcast, cls.name)
+        stubbed = {m.name for m in cls.body if isinstance(m, ast.FunctionDef)}
+        assert [a for a in dir(real) if not a.startswith("__") and a not in stubbed] == [], cls.name
+        assert [m for m in stubbed if not hasattr(real, m)] == [], cls.name
