@@ -396,33 +396,30 @@ fn shift_up<const IMM: i32>(x: __m512, fill: __m512) -> __m512 {
     ))
 }
 
+/// Prefetches the cache lines that lanes 0, 4, 8 and 12 will read `PREFETCH_AHEAD`
+/// samples further along the ray (the four corner rows of each cell).
 #[target_feature(enable = "avx512f,avx2,fma")]
 #[inline]
-unsafe fn prefetch(
-    g: &Geo,
-    v: &View,
-    sh: &Shared,
-    ray: &RaySetup,
-    pb: [f32; 3],
-    base: u32,
-    j: u32,
-) {
-    let r = j.wrapping_sub(base) as f32;
-    let d = ray.d;
-    let (i, _) = scalar::axis(pb[0] + r * d[0], v.dims[0]);
-    let (jj, _) = scalar::axis(pb[1] + r * d[1], v.dims[1]);
-    let (k, _) = scalar::axis(pb[2] + r * d[2], v.dims[2]);
-    let _ = sh;
-    let size = match v.data {
-        VoxelRef::U8(_) => 1,
-        VoxelRef::U16(_) | VoxelRef::I16(_) => 2,
-        VoxelRef::F32(_) => 4,
-    };
-    let o = v.cell_offset(i, jj, k);
-    for extra in [0, v.delta[1], v.delta[2], v.delta[1] + v.delta[2]] {
-        // Prefetch never faults, but keep the address inside the allocation anyway.
-        let p = g.ptr.wrapping_add((o + extra) * size);
-        _mm_prefetch::<_MM_HINT_T0>(p as *const i8);
+unsafe fn prefetch(g: &Geo, p: [__m512; 3], d: [__m512; 3], size: usize) {
+    let ahead = _mm512_set1_ps(PREFETCH_AHEAD as f32);
+    let mut c = [_mm512_setzero_si512(); 3];
+    for a in 0..3 {
+        c[a] = cell(_mm512_fmadd_ps(d[a], ahead, p[a]), g.top[a], g.cmax[a]).0;
+    }
+    let off = offset(g, 0x1111, c);
+    let mut o = [[0u32; W]; 4];
+    for (r, delta) in [_mm512_setzero_si512(), g.dy, g.dz, g.dyz]
+        .into_iter()
+        .enumerate()
+    {
+        _mm512_storeu_si512(o[r].as_mut_ptr() as *mut _, _mm512_add_epi32(off, delta));
+    }
+    for row in &o {
+        for l in [0, 4, 8, 12] {
+            // Prefetch never faults; the address stays inside the allocation anyway.
+            let q = g.ptr.wrapping_add(row[l] as usize * size);
+            _mm_prefetch::<_MM_HINT_T0>(q as *const i8);
+        }
     }
 }
 
@@ -450,6 +447,11 @@ unsafe fn run<const K: u8>(
     let lo = _mm512_set1_ps(sh.lo);
     let scale = _mm512_set1_ps(sh.scale);
     let dvr = sh.mode == Mode::Dvr;
+    let size = match K {
+        U8 => 1,
+        U16 | I16 => 2,
+        _ => 4,
+    };
     loop {
         let n = it.fill(&mut idx);
         if n == 0 {
@@ -459,16 +461,14 @@ unsafe fn run<const K: u8>(
         let mut m: __mmask16 = if n == W { 0xFFFF } else { (1u16 << n) - 1 };
         let b = ray.point(sh, base);
         let pb = [b[0] as f32, b[1] as f32, b[2] as f32];
-        if sh.prefetch {
-            if let Some(j) = it.peek(PREFETCH_AHEAD) {
-                prefetch(g, v, sh, ray, pb, base, j);
-            }
-        }
         let rel = _mm512_cvtepi32_ps(_mm512_sub_epi32(
             _mm512_loadu_si512(idx.as_ptr() as *const _),
             _mm512_set1_epi32(base as i32),
         ));
         let p = [0, 1, 2].map(|a| _mm512_fmadd_ps(rel, d[a], _mm512_set1_ps(pb[a])));
+        if sh.prefetch {
+            prefetch(g, p, d, size);
+        }
         let (cx, fx) = cell(p[0], g.top[0], g.cmax[0]);
         let (cy, fy) = cell(p[1], g.top[1], g.cmax[1]);
         let (cz, fz) = cell(p[2], g.top[2], g.cmax[2]);

@@ -386,8 +386,8 @@ mod tests {
             let view = l.view();
             let s = view.shape.expect("power of two");
             let t = view.tables.unwrap();
-            for a in 0..3 {
-                for (i, &o) in t[a].iter().enumerate() {
+            for (a, table) in t.iter().enumerate() {
+                for (i, &o) in table.iter().enumerate() {
                     let want = (i >> s.shift) * s.stride[a] + (i & (b - 1)) * s.row[a];
                     assert_eq!(o as usize, want);
                 }
