@@ -117,6 +117,15 @@ fn bad_options_give_clear_errors() {
             "--leaf-size 3",
         ),
     ];
+    // Refining tables that would be huge per tile.
+    let huge = RenderOptions {
+        hash_bits: 24,
+        k: 2,
+        prop1: Prop1Policy::Never,
+        ..base.clone()
+    };
+    let e = r.render(&scene, &cam, &huge).unwrap_err().to_string();
+    assert!(e.contains("--hash-bits 24"), "{e}");
     for (o, needle) in cases {
         for engine in [EngineKind::Streaming, EngineKind::Conventional] {
             let o = RenderOptions {

@@ -19,6 +19,9 @@ use crate::VolcastError;
 /// centres, so rounding cannot put a pixel ray outside its frustum.
 const FRUSTUM_MARGIN_PX: f64 = 0.01;
 
+/// Largest total size of the refining tables of one tile's work item.
+const MAX_TABLE_BYTES_PER_TILE: u64 = 64 << 20;
+
 pub struct FramePlan<'a> {
     pub geo: Geometry<'a>,
     pub tiles: Vec<Tile>,
@@ -65,6 +68,22 @@ impl<'a> FramePlan<'a> {
         if k.k > 1 && k.k > tile {
             // A subtile never crosses a tile; a larger k is a tile-sized subtile.
             k.k = tile.max(1);
+        }
+        if k.k > 1 && options.refine {
+            // Refining tables live per subtile (and per corner ray): refuse sizes that
+            // would make each tile's work item huge.
+            let per_axis = tile.div_ceil(k.k) as u64 + 1;
+            let bytes = per_axis * per_axis * 2 * (1u64 << options.hash_bits) / 8;
+            if bytes > MAX_TABLE_BYTES_PER_TILE {
+                return Err(VolcastError::InvalidOption(format!(
+                    "--hash-bits {} with --k {} and --tile-size {tile} needs {} MiB of refining \
+                     tables per tile (limit {} MiB); lower --hash-bits or raise --k",
+                    options.hash_bits,
+                    k.k,
+                    bytes >> 20,
+                    MAX_TABLE_BYTES_PER_TILE >> 20
+                )));
+            }
         }
         let hash = (k.k > 1 && options.refine)
             .then(|| LeafHash::new(options.hash_seed, options.hash_bits));
