@@ -5,11 +5,12 @@ set -euo pipefail
 cd "$(dirname "$0")/../.."
 ROOT=$(pwd)
 PY=${PYTHON:-python3}
-if ! "$PY" -c "import maturin, numpy, pytest" 2>/dev/null && ! command -v maturin >/dev/null; then
+if ! "$PY" -c "import maturin, numpy, pytest" 2>/dev/null; then
   echo "python suite: maturin, numpy and pytest are needed (.ci/install.d/python.sh installs them)" >&2
   exit 1
 fi
-# One target folder for the CLI and the extension, so the core is compiled once per profile.
+# The repository's target folder unless CARGO_TARGET_DIR names another (the python crate
+# resolves its own features, so its copy of the core is compiled separately from the CLI's).
 export CARGO_TARGET_DIR=${CARGO_TARGET_DIR:-$ROOT/target}
 
 echo "-- python: cargo fmt --check, clippy"
