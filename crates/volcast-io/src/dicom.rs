@@ -321,7 +321,11 @@ fn check_lengths(b: &[u8]) -> Result<(), String> {
             continue;
         }
         let (tag, len, hdr) = header(b, pos, explicit, be)?;
-        let vr_sq = explicit && &b[pos + 4..pos + 6] == b"SQ";
+        let vr_sq = if explicit {
+            &b[pos + 4..pos + 6] == b"SQ"
+        } else {
+            implicit_is_sequence(tag)
+        };
         pos += hdr;
         if len == u32::MAX {
             // Undefined length: a sequence (walked in place) or encapsulated pixel data.
@@ -338,6 +342,14 @@ fn check_lengths(b: &[u8]) -> Result<(), String> {
         }
     }
     Ok(())
+}
+
+/// In implicit VR the dictionary tells which elements are sequences.
+fn implicit_is_sequence(tag: (u16, u16)) -> bool {
+    use dicom_core::dictionary::{DataDictionary, DataDictionaryEntry, VirtualVr};
+    dicom_dictionary_std::StandardDataDictionary
+        .by_tag(dicom_core::Tag(tag.0, tag.1))
+        .is_some_and(|e| e.vr() == VirtualVr::Exact(dicom_core::VR::SQ))
 }
 
 fn checked_end(start: usize, len: u32, limit: usize, tag: (u16, u16)) -> Result<usize, String> {
@@ -367,21 +379,31 @@ fn header(
     if !explicit {
         return Ok((tag, rd32(b, pos + 4, be), 8));
     }
-    let long = matches!(
+    // Only these VRs have a 2-byte length; any other (an unknown one too) is read with the
+    // 4-byte form, as the parser does.
+    let long = !matches!(
         &b[pos + 4..pos + 6],
-        b"OB"
-            | b"OD"
-            | b"OF"
-            | b"OL"
-            | b"OV"
-            | b"OW"
-            | b"SQ"
-            | b"UC"
-            | b"UN"
-            | b"UR"
-            | b"UT"
-            | b"SV"
-            | b"UV"
+        b"AE"
+            | b"AS"
+            | b"AT"
+            | b"CS"
+            | b"DA"
+            | b"DS"
+            | b"DT"
+            | b"FL"
+            | b"FD"
+            | b"IS"
+            | b"LO"
+            | b"LT"
+            | b"PN"
+            | b"SH"
+            | b"SL"
+            | b"SS"
+            | b"ST"
+            | b"TM"
+            | b"UI"
+            | b"UL"
+            | b"US"
     );
     if !long {
         return Ok((tag, rd16(b, pos + 6, be) as u32, 8));
