@@ -39,6 +39,7 @@ pub struct Scratch {
     corners: Vec<Vec<(f64, f64)>>,
     corner_tables: Vec<BitTable>,
     corner_hit: Vec<bool>,
+    candidates: Vec<([u32; 3], crate::math::Vec3, crate::math::Vec3)>,
 }
 
 impl<'a> FramePlan<'a> {
@@ -139,8 +140,9 @@ impl<'a> FramePlan<'a> {
                 work.tables.push(BitTable::new(h.bits));
             }
         }
-        if self.scheme == Approximation::Corners {
-            self.corner_rays(work, scratch, sx, sy);
+        match self.scheme {
+            Approximation::Corners => self.corner_rays(work, scratch, sx, sy),
+            Approximation::Frustum => self.tile_candidates(tile, scratch),
         }
         for b in 0..sy {
             for a in 0..sx {
@@ -215,6 +217,33 @@ impl<'a> FramePlan<'a> {
     /// Conservative approximation: the subtile's frustum against the octree. Fills
     /// `scratch.intervals` with merged depth intervals; returns the frustum (whose
     /// offset turns a depth into `t` on each ray).
+    /// The frustum of the pixel rectangle `r` = [x0, y0, x1, y1).
+    fn rect_frustum(&self, r: [u32; 4]) -> Frustum {
+        let g = &self.geo;
+        let m = FRUSTUM_MARGIN_PX;
+        let (xa, ya) = (r[0] as f64 + 0.5 - m, r[1] as f64 + 0.5 - m);
+        let (xb, yb) = (r[2] as f64 - 0.5 + m, r[3] as f64 - 0.5 + m);
+        Frustum::new(
+            [
+                g.ray_at(xa, ya),
+                g.ray_at(xb, ya),
+                g.ray_at(xb, yb),
+                g.ray_at(xa, yb),
+            ],
+            g.orthographic,
+        )
+    }
+
+    /// The occupied leaves meeting the tile's frustum: every leaf that meets one of its
+    /// subtiles' frusta is among them (a subtile's rays lie inside the tile's).
+    fn tile_candidates(&self, tile: crate::tiles::Tile, scratch: &mut Scratch) {
+        let f = self.rect_frustum([tile.x0, tile.y0, tile.x0 + tile.w, tile.y0 + tile.h]);
+        scratch.candidates.clear();
+        let c = &mut scratch.candidates;
+        self.geo
+            .frustum_cells(&f, &mut |cell, lo, hi| c.push((cell, lo, hi)));
+    }
+
     fn frustum(
         &self,
         work: &mut TileWork,
@@ -223,28 +252,20 @@ impl<'a> FramePlan<'a> {
         r: [u32; 4],
     ) -> Option<Frustum> {
         let g = &self.geo;
-        let m = FRUSTUM_MARGIN_PX;
-        let (xa, ya) = (r[0] as f64 + 0.5 - m, r[1] as f64 + 0.5 - m);
-        let (xb, yb) = (r[2] as f64 - 0.5 + m, r[3] as f64 - 0.5 + m);
-        let f = Frustum::new(
-            [
-                g.ray_at(xa, ya),
-                g.ray_at(xb, ya),
-                g.ray_at(xb, yb),
-                g.ray_at(xa, yb),
-            ],
-            g.orthographic,
-        );
+        let f = self.rect_frustum(r);
         work.frusta += 1;
         scratch.intervals.clear();
         let intervals = &mut scratch.intervals;
         let mut table = self.hash.as_ref().map(|_| &mut work.tables[sub]);
-        g.frustum_cells(&f, &mut |cell, lo, hi| {
+        for &(cell, lo, hi) in &scratch.candidates {
+            if !f.meets(lo, hi) {
+                continue;
+            }
             intervals.push(f.depth(lo, hi));
             if let (Some(h), Some(t)) = (&self.hash, table.as_deref_mut()) {
                 g.mark(h, t, cell);
             }
-        });
+        }
         merge_intervals(intervals);
         Some(f)
     }
