@@ -11,6 +11,7 @@ mod cmd_info;
 mod cmd_orbit;
 mod cmd_render;
 mod cmd_tf;
+mod cmd_view;
 
 use clap::{Parser, Subcommand};
 
@@ -38,6 +39,8 @@ enum Command {
     Tf(cmd_tf::TfArgs),
     /// Compare two PNG images: PSNR, SSIM and the largest channel error.
     Compare(cmd_compare::CompareArgs),
+    /// Interactive viewer in the browser: orbit, transfer-function editor, save PNG.
+    View(Box<cmd_view::ViewArgs>),
     /// Download a dataset of the Open SciVis collection, verifying its checksum.
     Fetch(cmd_fetch::FetchArgs),
     /// Benchmarks: the paper's protocol, scaling, and the comparison with VTK.
@@ -52,6 +55,7 @@ fn main() {
         Command::Orbit(a) => cmd_orbit::run(*a),
         Command::Tf(a) => cmd_tf::run(a),
         Command::Compare(a) => cmd_compare::run(a),
+        Command::View(a) => cmd_view::run(*a),
         Command::Fetch(a) => cmd_fetch::run(a),
         Command::Bench(a) => cmd_bench::run(a),
     };
