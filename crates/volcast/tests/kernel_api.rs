@@ -1,0 +1,104 @@
+//! The kernel's API contract: level choice and names, layout reuse and memory.
+
+mod kernel_support;
+
+use std::sync::Arc;
+
+use kernel_support::*;
+use volcast::kernel::{
+    available_levels, detect_best, resolve, KernelContext, SimdLevel, VolumeLayout,
+};
+use volcast::options::{RenderOptions, SimdChoice};
+use volcast::{phantom, Scene, Volume, VoxelData};
+
+#[test]
+fn levels_resolve_and_name_themselves() {
+    let levels = available_levels();
+    assert_eq!(levels[0], SimdLevel::Scalar);
+    assert_eq!(resolve(SimdChoice::Auto).unwrap(), detect_best());
+    assert_eq!(resolve(SimdChoice::Scalar).unwrap(), SimdLevel::Scalar);
+    for (choice, level) in [
+        (SimdChoice::Avx2, SimdLevel::Avx2),
+        (SimdChoice::Avx512, SimdLevel::Avx512),
+    ] {
+        match resolve(choice) {
+            Ok(l) => assert_eq!(l, level),
+            Err(e) => {
+                let msg = e.to_string();
+                assert!(
+                    msg.contains("--simd") && msg.contains(level.name()),
+                    "{msg}"
+                );
+                assert!(!levels.contains(&level));
+            }
+        }
+    }
+    let scene = Scene::new(Arc::new(phantom::shepp_logan(8)), relative_tf());
+    for choice in [
+        SimdChoice::Auto,
+        SimdChoice::Scalar,
+        SimdChoice::Avx2,
+        SimdChoice::Avx512,
+    ] {
+        let opts = RenderOptions {
+            simd: choice,
+            ..RenderOptions::default()
+        };
+        let ctx = KernelContext::new(&scene, &opts);
+        let name = ctx.simd_name();
+        assert!(name.starts_with(ctx.simd_level().name()), "{name}");
+        assert!(levels.contains(&ctx.simd_level()));
+        if resolve(choice).is_err() {
+            assert!(name.contains("unavailable"), "{name}");
+        }
+    }
+}
+
+#[test]
+fn layouts_are_shareable_and_checked_against_their_volume() {
+    fn shareable<T: Send + Sync>() {}
+    shareable::<VolumeLayout>();
+    let a = Arc::new(phantom::shepp_logan(12));
+    let b = Arc::new(phantom::shepp_logan(12));
+    let layout = VolumeLayout::bricked(a.clone(), 8).unwrap();
+    assert!(layout.is_for(&a) && !layout.is_for(&b));
+    let scene_a = Scene::new(a, relative_tf());
+    let scene_b = Scene::new(b, relative_tf());
+    let opts = RenderOptions::default();
+    assert_eq!(
+        KernelContext::with_layout(&scene_a, &opts, &layout).layout_name(),
+        "bricked-8"
+    );
+    // A layout of another volume is not read: the context uses the linear array.
+    assert_eq!(
+        KernelContext::with_layout(&scene_b, &opts, &layout).layout_name(),
+        "linear"
+    );
+    let from = VolumeLayout::from_options(
+        &scene_a.volume,
+        &RenderOptions {
+            bricked: false,
+            ..opts
+        },
+    )
+    .unwrap();
+    assert!(!from.is_bricked() && from.extra_bytes() == 0);
+}
+
+#[test]
+fn brick_memory_follows_the_apron_arithmetic() {
+    let n = 64;
+    let v = Arc::new(Volume::new([n, n, n], VoxelData::U8(vec![0; n * n * n])).unwrap());
+    let raw = v.size_bytes() as f64;
+    for (b, side) in [(16usize, 17usize), (32, 33)] {
+        let l = VolumeLayout::bricked(v.clone(), b).unwrap();
+        // 63 cells per axis → ceil(63 / b) bricks of (b + 1)³ voxels, plus tables and pad.
+        let bricks = 63usize.div_ceil(b).pow(3) * side.pow(3);
+        let extra = l.extra_bytes();
+        assert!(
+            extra >= bricks && extra < bricks + 4096,
+            "{b}: {extra} vs {bricks}"
+        );
+        assert!((extra as f64 / raw) < 1.25);
+    }
+}
