@@ -316,6 +316,11 @@ fn check_lengths(b: &[u8]) -> Result<(), String> {
                 0xE0DD if in_pixels => {
                     stack.pop();
                 }
+                0xE000 => {}
+                _ if len != u32::MAX => {
+                    // Delimiters carry 0; any other length must fit too.
+                    pos = checked_end(pos, len, end, (group, el))?;
+                }
                 _ => {}
             }
             continue;
