@@ -17,10 +17,11 @@ use std::time::Duration;
 use criterion::{criterion_group, BenchmarkId, Criterion, Throughput};
 use volcast::camera::{Orbit, Ray};
 use volcast::classify::ClassificationTable;
-use volcast::kernel::{available_levels, KernelContext, SimdLevel, VolumeLayout};
+use volcast::kernel::{available_levels, KernelContext, LeafFilter, SimdLevel, VolumeLayout};
 use volcast::options::{RenderOptions, SimdChoice};
 use volcast::ray::{index_point, pixel_model_ray, sample_span, RaySpan};
 use volcast::refine::cell_of;
+use volcast::refine::{BitTable, LeafHash};
 use volcast::transfer::LUT_SIZE;
 use volcast::{phantom, presets, Camera, Lighting, Scene, Volume, VoxelData};
 
@@ -151,9 +152,13 @@ fn work(scene: &Scene) -> Work {
 }
 
 fn run(ctx: &KernelContext, w: &Work) -> u64 {
+    run_with(ctx, w, None)
+}
+
+fn run_with(ctx: &KernelContext, w: &Work, filter: Option<&LeafFilter>) -> u64 {
     let mut n = 0u64;
     for (ray, span, ranges) in &w.rays {
-        let r = ctx.render_ray(ray, span, ranges, None);
+        let r = ctx.render_ray(ray, span, ranges, filter);
         n += r.samples_evaluated as u64;
         black_box(r.rgba);
     }
@@ -269,16 +274,26 @@ fn quick() {
         ];
         let mut shaded = scene.clone();
         shaded.lighting = Some(Lighting::default());
+        // A refining table with every slot set: the filter's cost, nothing skipped.
+        let hash = LeafHash::new(0x5eed, 10);
+        let mut bits = BitTable::new(10);
+        (0..1024).for_each(|s| bits.set(s));
+        let filter = LeafFilter {
+            hash: &hash,
+            bits: &bits,
+            leaf_size: LEAF,
+        };
         println!("{name}: {} rays", w.rays.len());
         for level in available_levels() {
             for layout in &layouts {
-                for (prefetch, light, et) in [
-                    (false, false, None),
-                    (true, false, None),
-                    (false, true, None),
-                    (false, false, Some(0.99)),
+                for (prefetch, light, et, filt) in [
+                    (false, false, None, false),
+                    (true, false, None, false),
+                    (false, true, None, false),
+                    (false, false, Some(0.99), false),
+                    (false, false, None, true),
                 ] {
-                    if (light || et.is_some()) && layout.is_bricked() {
+                    if (light || et.is_some() || filt) && layout.is_bricked() {
                         continue;
                     }
                     let opts = RenderOptions {
@@ -288,7 +303,7 @@ fn quick() {
                         ..base.clone()
                     };
                     let label = format!(
-                        "{}/{}/prefetch={prefetch}/shaded={light}/et={}",
+                        "{}/{}/prefetch={prefetch}/shaded={light}/et={}/filter={filt}",
                         level.name(),
                         layout.name(),
                         et.is_some()
@@ -307,7 +322,7 @@ fn quick() {
                         let (c0, t0) = (thread_cpu_ns(), std::time::Instant::now());
                         let mut reps = 0u32;
                         let secs = loop {
-                            n = run(&ctx, &w);
+                            n = run_with(&ctx, &w, filt.then_some(&filter));
                             reps += 1;
                             let secs = match (c0, thread_cpu_ns()) {
                                 (Some(a), Some(b)) => (b - a) as f64 * 1e-9,
@@ -320,12 +335,13 @@ fn quick() {
                         best = best.min(secs / reps as f64);
                     }
                     println!(
-                        "  {:<7} {:<11} prefetch={:<5} shaded={:<5} et={:<5} {:>8.1} M samples/s ({} samples, {:.1} ms)",
+                        "  {:<7} {:<11} prefetch={:<5} shaded={:<5} et={:<5} filter={:<5} {:>8.1} M samples/s ({} samples, {:.1} ms)",
                         level.name(),
                         layout.name(),
                         prefetch,
                         light,
                         et.map(|t| t.to_string()).unwrap_or("off".into()),
+                        filt,
                         n as f64 / best * 1e-6,
                         n,
                         best * 1e3

@@ -321,6 +321,44 @@ unsafe fn filter_keep(f: &Filter, m: __mmask16, c: [__m512i; 3]) -> __mmask16 {
     _mm512_mask_test_epi32_mask(m, bit, _mm512_set1_epi32(1))
 }
 
+/// The same as [`filter_keep`] for power-of-two leaves, looking the bit up once per run
+/// of lanes in one leaf (along a ray a batch crosses only a few leaves); batches with
+/// more than four runs use the gathers.
+#[target_feature(enable = "avx512f,avx2,fma")]
+#[inline]
+unsafe fn filter_keep_runs(f: &Filter, m: __mmask16, c: [__m512i; 3], shift: u32) -> __mmask16 {
+    let count = _mm_cvtsi32_si128(shift as i32);
+    let mut starts: __mmask16 = 1;
+    for cc in c {
+        let l = _mm512_srl_epi32(cc, count);
+        // Each lane against the lane before it (lane 0 always starts a run).
+        let prev = _mm512_alignr_epi32::<15>(l, l);
+        starts |= _mm512_cmpneq_epi32_mask(l, prev);
+    }
+    if starts.count_ones() > 4 {
+        return filter_keep(f, m, c);
+    }
+    let mut cells = [[0u32; W]; 3];
+    for a in 0..3 {
+        _mm512_storeu_si512(cells[a].as_mut_ptr() as *mut _, c[a]);
+    }
+    let mut keep: u32 = 0;
+    let mut s = starts as u32;
+    while s != 0 {
+        let l = s.trailing_zeros() as usize;
+        s &= s - 1;
+        let end = if s == 0 { W as u32 } else { s.trailing_zeros() };
+        if f.keeps(
+            cells[0][l] as usize,
+            cells[1][l] as usize,
+            cells[2][l] as usize,
+        ) {
+            keep |= ((1u32 << end) - 1) & !((1u32 << l) - 1);
+        }
+    }
+    m & keep as __mmask16
+}
+
 /// `Lighting::shade` on the lanes of `m`.
 #[target_feature(enable = "avx512f,avx2,fma")]
 #[inline]
@@ -475,7 +513,10 @@ unsafe fn run<const K: u8>(
         let c = [cx, cy, cz];
         let f = [fx, fy, fz];
         if let Some(fl) = filter {
-            let keep = filter_keep(fl, m, c);
+            let keep = match fl.tables.leaf_shift {
+                Some(shift) => filter_keep_runs(fl, m, c, shift),
+                None => filter_keep(fl, m, c),
+            };
             out.skipped += m.count_ones() - keep.count_ones();
             m = keep;
             if m == 0 {

@@ -125,6 +125,8 @@ pub(crate) struct FilterTables {
     key: (LeafHash, usize),
     pub h: [Vec<u32>; 3],
     pub mask: u32,
+    /// `log2(leaf_size)` when the leaf size is a power of two.
+    pub leaf_shift: Option<u32>,
 }
 
 impl FilterTables {
@@ -143,6 +145,9 @@ impl FilterTables {
                 axis(dims[2], hash.c),
             ],
             mask: ((1u64 << hash.bits) - 1) as u32,
+            leaf_shift: leaf_size
+                .is_power_of_two()
+                .then(|| leaf_size.trailing_zeros()),
         }
     }
 
