@@ -19,7 +19,8 @@ Commands of `serve` (one JSON object per line, one answer per line):
    "specular", "shininess"}, "width": w, "height": h, "threads": n, "mappers": [..]}
   {"cmd": "render", "mapper": "fixed" | "gpu", "camera": {"eye", "target", "up",
    "fov_y_deg"}, "frames": n, "image": path or null}
-      -> {"ok": true, "ms": [...]}; the image (RGBA8 over black, top row first) is
+      -> {"ok": true, "ms": [...], "cpu_ms": [...]} (wall clock and process CPU time of
+         each timed frame, read-back included); the image (RGBA8 over black, top row first) is
          written raw to `image`.
   {"cmd": "quit"}
 
@@ -159,16 +160,19 @@ class Peer:
 
         frame()  # warm: tables, textures, gradients for this camera
         times = []
+        cpu = []
         for _ in range(int(cmd.get("frames", 3))):
+            c0 = time.process_time()
             t0 = time.perf_counter()
             frame()
             times.append((time.perf_counter() - t0) * 1e3)
+            cpu.append((time.process_time() - c0) * 1e3)
         out = cmd.get("image")
         if out:
             rgba = numpy_support.vtk_to_numpy(pixels).reshape(h, w, 4)[::-1].copy()
             rgba[:, :, 3] = 255  # composited over the black background
             rgba.tofile(out)
-        return {"ok": True, "ms": times, "width": w, "height": h}
+        return {"ok": True, "ms": times, "cpu_ms": cpu, "width": w, "height": h}
 
 
 def serve():

@@ -164,6 +164,11 @@ fn draw_bars(
         .configure_mesh()
         .disable_x_mesh()
         .x_labels(0)
+        .y_labels(if log_y {
+            (ymax - ymin) as usize + 1
+        } else {
+            10
+        })
         .y_desc(y_label)
         .y_label_formatter(&|v| {
             if log_y {
@@ -281,6 +286,8 @@ pub fn lines(
         };
         chart
             .configure_mesh()
+            .x_labels(if log_x { (x1 - x0) as usize + 1 } else { 10 })
+            .y_labels(if log_y { (y1 - y0) as usize + 1 } else { 10 })
             .x_desc(x_label)
             .y_desc(y_label)
             .x_label_formatter(&lx)

@@ -4,7 +4,6 @@
 
 use std::time::Instant;
 
-use serde::Serialize;
 use volcast::frame::Frame;
 use volcast::options::{EngineKind, RenderOptions};
 use volcast::{Camera, Renderer, Scene, Stats};
@@ -37,7 +36,29 @@ impl Variant {
 pub struct Sample {
     /// Wall-clock time around `Renderer::render`, in ms.
     pub wall_ms: f64,
+    /// CPU time the process spent during the frame, all threads together, in ms. Unlike
+    /// the wall clock it hardly grows when other programs compete for the cores.
+    pub cpu_ms: Option<f64>,
     pub stats: Stats,
+}
+
+/// CPU time consumed by this process so far (all threads), in ms; `None` where the
+/// clock is unavailable.
+pub fn process_cpu_ms() -> Option<f64> {
+    #[cfg(unix)]
+    {
+        let mut ts = libc::timespec {
+            tv_sec: 0,
+            tv_nsec: 0,
+        };
+        // SAFETY: clock_gettime writes one timespec through a valid pointer.
+        let rc = unsafe { libc::clock_gettime(libc::CLOCK_PROCESS_CPUTIME_ID, &mut ts) };
+        (rc == 0).then_some(ts.tv_sec as f64 * 1e3 + ts.tv_nsec as f64 * 1e-6)
+    }
+    #[cfg(not(unix))]
+    {
+        None
+    }
 }
 
 /// A variant with its renderer and whether it works.
@@ -66,11 +87,20 @@ impl Slot {
         if self.error.is_some() {
             return None;
         }
+        let c0 = process_cpu_ms();
         let t0 = Instant::now();
         match self.renderer.render(scene, camera, &self.variant.options) {
             Ok((frame, stats)) => {
                 let wall_ms = t0.elapsed().as_secs_f64() * 1e3;
-                Some((frame, Sample { wall_ms, stats }))
+                let cpu_ms = process_cpu_ms().zip(c0).map(|(a, b)| a - b);
+                Some((
+                    frame,
+                    Sample {
+                        wall_ms,
+                        cpu_ms,
+                        stats,
+                    },
+                ))
             }
             Err(e) => {
                 self.error = Some(e.to_string());
@@ -90,12 +120,19 @@ pub fn engine_options(engine: EngineKind) -> RenderOptions {
 
 /// The compact description of options the reports print.
 pub fn describe(o: &RenderOptions) -> String {
+    if o.engine == EngineKind::Reference {
+        return "reference: f64, every sample, no skipping, no early termination".into();
+    }
     let et = match o.early_termination {
         Some(t) => format!("ET {t}"),
         None => "ET off".into(),
     };
+    let pipeline = match o.engine {
+        EngineKind::Streaming => format!(" {:?} pipeline", o.pipeline).to_lowercase(),
+        _ => String::new(),
+    };
     format!(
-        "{} k={} refine={} {} prefetch={} {} tile={} {:?}",
+        "{} k={} refine={} {} prefetch={} {} tile={} leaf={}{}",
         o.engine.name(),
         o.k,
         o.refine,
@@ -107,7 +144,8 @@ pub fn describe(o: &RenderOptions) -> String {
         o.prefetch,
         et,
         o.tile_size,
-        o.pipeline,
+        o.leaf_size,
+        pipeline,
     )
 }
 
@@ -118,12 +156,19 @@ pub fn psnr_db(frame: &Frame, reference: &Frame) -> f64 {
     volcast::metrics::compare_rgba8(&a, &b, frame.width(), frame.height()).psnr_db
 }
 
-/// PSNR for the JSON reports: `None` stands for "identical" (infinite).
-#[derive(Debug, Clone, Copy, Serialize, PartialEq)]
-pub struct Psnr(pub Option<f64>);
-
-impl Psnr {
-    pub fn from_db(db: f64) -> Psnr {
-        Psnr(db.is_finite().then_some(db))
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn process_cpu_time_advances_with_work() {
+        let Some(a) = super::process_cpu_ms() else {
+            return;
+        };
+        let mut x = 0u64;
+        for i in 0..20_000_000u64 {
+            x = x.wrapping_mul(6364136223846793005).wrapping_add(i);
+        }
+        std::hint::black_box(x);
+        let b = super::process_cpu_ms().unwrap();
+        assert!(b > a, "{a} -> {b}");
     }
 }

@@ -185,6 +185,9 @@ pub struct VariantSummary {
     pub median_ms: Option<f64>,
     /// Mean over views of each view's median frame time (ms).
     pub mean_ms: Option<f64>,
+    /// Median over views of each view's median process CPU time per frame (ms, all
+    /// threads together): robust to other programs competing for the cores.
+    pub median_cpu_ms: Option<f64>,
     /// Median over views of (this variant's ms / streaming's ms), paired per view.
     pub ratio_to_streaming: Option<f64>,
     /// Producer busy time per frame, summed over producer threads (ms, median over views).
@@ -286,6 +289,7 @@ pub struct PaperReport {
 #[derive(Default)]
 struct ViewAcc {
     ms: Vec<f64>,
+    cpu: Vec<f64>,
     producer: Vec<f64>,
     consumer: Vec<f64>,
     wait: Vec<f64>,
@@ -341,6 +345,7 @@ fn summarise(slot: &Slot, acc: &VariantAcc, streaming_per_view: Option<&[f64]>) 
         frames: acc.frames,
         median_ms: median(&per_view_ms),
         mean_ms: mean(&per_view_ms),
+        median_cpu_ms: med_of(&|v| median(&v.cpu)),
         ratio_to_streaming: ratio,
         producer_ms: med_of(&|v| median(&v.producer)),
         consumer_ms: med_of(&|v| median(&v.consumer)),
@@ -367,6 +372,9 @@ fn summarise(slot: &Slot, acc: &VariantAcc, streaming_per_view: Option<&[f64]>) 
 fn record(view: &mut ViewAcc, acc: &mut VariantAcc, sample: &crate::measure::Sample) {
     let s = &sample.stats;
     view.ms.push(sample.wall_ms);
+    if let Some(c) = sample.cpu_ms {
+        view.cpu.push(c);
+    }
     if !s.producer_busy_ms.is_empty() {
         view.producer.push(s.producer_busy_ms.iter().sum());
     }
@@ -686,6 +694,30 @@ pub fn markdown(r: &PaperReport) -> String {
     }
     let _ = writeln!(
         s,
+        "\nThe same in process CPU time per frame (ms, all threads together; insensitive to \
+         other programs sharing the cores):\n"
+    );
+    header(&mut s, "variant");
+    for (key, label) in [
+        ("no-prefetch", "w/o prefetch"),
+        ("streaming", "w/ prefetch"),
+        ("local", "local volume (linear layout, no ET)"),
+        ("no-et", "w/ prefetch, w/o early termination"),
+    ] {
+        let cells: Vec<String> = r
+            .datasets
+            .iter()
+            .map(|d| {
+                d.variant(key)
+                    .filter(|v| v.available)
+                    .map(|v| fmt_ms(v.median_cpu_ms))
+                    .unwrap_or_else(|| "n/a".into())
+            })
+            .collect();
+        let _ = writeln!(s, "| {label} | {} |", cells.join(" | "));
+    }
+    let _ = writeln!(
+        s,
         "\nThe paper's Table 2 (Cell B.E. 3.2 GHz, ms): w/o prefetch 224 / 210 / 133 / 76; \
          w/ prefetch 113 / 99 / 72 / 38; local volume 161 / 103 / 85 / 39; w/ prefetch w/o ET \
          179 / 112 / 88 / 41 (foot / aneurism / engine / fuel).\n"
@@ -780,8 +812,8 @@ pub fn markdown(r: &PaperReport) -> String {
         s,
         "## Figure 11 analogue: streaming vs conventional vs reference (ms/frame)\n"
     );
-    let _ = writeln!(s, "| dataset | streaming | conventional | reference | conventional ÷ streaming | reference ÷ streaming |");
-    let _ = writeln!(s, "|---|---|---|---|---|---|");
+    let _ = writeln!(s, "| dataset | streaming | conventional | reference | conventional ÷ streaming | reference ÷ streaming | CPU ms: streaming / conventional / reference |");
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|");
     for d in &r.datasets {
         let get = |k: &str| d.variant(k).filter(|v| v.available);
         let ratio = |k: &str| {
@@ -792,13 +824,16 @@ pub fn markdown(r: &PaperReport) -> String {
         };
         let _ = writeln!(
             s,
-            "| {} | {} | {} | {} | {} | {} |",
+            "| {} | {} | {} | {} | {} | {} | {} / {} / {} |",
             d.name,
             cell(d, "streaming"),
             cell(d, "conventional"),
             cell(d, "reference"),
             ratio("conventional"),
-            ratio("reference")
+            ratio("reference"),
+            fmt_ms(get("streaming").and_then(|v| v.median_cpu_ms)),
+            fmt_ms(get("conventional").and_then(|v| v.median_cpu_ms)),
+            fmt_ms(get("reference").and_then(|v| v.median_cpu_ms)),
         );
     }
     let _ = writeln!(
@@ -807,14 +842,14 @@ pub fn markdown(r: &PaperReport) -> String {
     );
 
     let _ = writeln!(s, "## Work and quality per variant\n");
-    let _ = writeln!(s, "| dataset | variant | median ms | samples/frame | samples/s per thread | rays ended early | skipped by hash | PSNR vs reference min / median (dB) | SIMD | threads |");
-    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(s, "| dataset | variant | median ms | CPU ms | samples/frame | samples/s per thread | rays ended early | skipped by hash | PSNR vs reference min / median (dB) | SIMD | threads |");
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|---|");
     for d in &r.datasets {
         for v in &d.variants {
             if !v.available {
                 let _ = writeln!(
                     s,
-                    "| {} | {} | not available: {} | | | | | | | |",
+                    "| {} | {} | not available: {} | | | | | | | | |",
                     d.name,
                     v.key,
                     v.error.as_deref().unwrap_or("no frames")
@@ -823,10 +858,11 @@ pub fn markdown(r: &PaperReport) -> String {
             }
             let _ = writeln!(
                 s,
-                "| {} | {} | {} | {} | {} | {} | {} | {} / {} | {} | {} |",
+                "| {} | {} | {} | {} | {} | {} | {} | {} | {} / {} | {} | {} |",
                 d.name,
                 v.key,
                 fmt_ms(v.median_ms),
+                fmt_ms(v.median_cpu_ms),
                 fmt_count(v.samples_evaluated),
                 fmt_count(v.samples_per_s_per_thread),
                 fmt_count(v.rays_terminated_early),
@@ -835,6 +871,27 @@ pub fn markdown(r: &PaperReport) -> String {
                 fmt_db(v.psnr_median_db),
                 v.simd.as_deref().unwrap_or("?"),
                 v.threads.map(|t| t.to_string()).unwrap_or_default()
+            );
+        }
+    }
+    let _ = writeln!(
+        s,
+        "\nTarget: PSNR of the default (`streaming`, early termination 0.99) against the reference \
+         ≥ 45 dB on every view:\n"
+    );
+    for d in &r.datasets {
+        if let Some(v) = d.variant("streaming").filter(|v| v.available) {
+            let _ = writeln!(
+                s,
+                "- {}: minimum {} dB over {} views{}",
+                d.name,
+                fmt_db(v.psnr_min_db),
+                v.per_view_ms.len(),
+                match v.psnr_min_db {
+                    Some(x) if x >= 45.0 => " (met)",
+                    Some(_) => " (missed)",
+                    None => "",
+                }
             );
         }
     }

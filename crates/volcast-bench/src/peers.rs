@@ -223,6 +223,10 @@ pub struct PeerRow {
     pub available: bool,
     pub error: Option<String>,
     pub median_ms: Option<f64>,
+    /// Process CPU time per frame, all threads (ms, median over views).
+    pub median_cpu_ms: Option<f64>,
+    /// Median over views of (this renderer's CPU ms / VTK fixed-point's CPU ms).
+    pub cpu_ratio_to_vtk_fixed: Option<f64>,
     pub per_view_ms: Vec<f64>,
     /// Median over views of (this renderer's ms / VTK fixed-point's ms).
     pub ratio_to_vtk_fixed: Option<f64>,
@@ -263,6 +267,39 @@ fn rgba_over_black(frame: &Frame) -> Vec<u8> {
     frame.to_rgba8(Some([0.0; 3]))
 }
 
+/// Writes RGBA8 pixels (top row first) as a PNG.
+pub fn save_rgba_png(path: &Path, rgba: &[u8], w: u32, h: u32) -> Result<()> {
+    let file =
+        std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
+    let mut enc = png::Encoder::new(std::io::BufWriter::new(file), w, h);
+    enc.set_color(png::ColorType::Rgba);
+    enc.set_depth(png::BitDepth::Eight);
+    enc.write_header()
+        .and_then(|mut wr| wr.write_image_data(rgba))
+        .with_context(|| format!("cannot write {}", path.display()))
+}
+
+fn image_name(setting: &str, dataset: &str, renderer: &str) -> String {
+    let r: String = renderer
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() {
+                c.to_ascii_lowercase()
+            } else {
+                '-'
+            }
+        })
+        .collect();
+    format!(
+        "{setting}_{dataset}_{}.png",
+        r.split('-')
+            .filter(|p| !p.is_empty())
+            .take(2)
+            .collect::<Vec<_>>()
+            .join("-")
+    )
+}
+
 fn psnr_rgba(a: &[u8], b: &[u8], w: u32, h: u32) -> f64 {
     volcast::metrics::compare_rgba8(a, b, w, h).psnr_db
 }
@@ -270,6 +307,7 @@ fn psnr_rgba(a: &[u8], b: &[u8], w: u32, h: u32) -> f64 {
 struct RowAcc {
     name: String,
     ms: Vec<Option<f64>>,
+    cpu: Vec<Option<f64>>,
     psnr: Vec<f64>,
     error: Option<String>,
 }
@@ -279,6 +317,7 @@ impl RowAcc {
         RowAcc {
             name: name.into(),
             ms: vec![],
+            cpu: vec![],
             psnr: vec![],
             error: None,
         }
@@ -383,25 +422,46 @@ pub fn run(config: &PeersConfig, progress: &mut dyn FnMut(&str)) -> Result<Peers
                 let cam = view.camera(&scene.volume, setting.size, setting.size)?;
                 let reference = slots[2].render(&scene, &cam);
                 let ref_rgba = reference.as_ref().map(|(f, _)| rgba_over_black(f));
+                if let (0, Some(r)) = (vi, &ref_rgba) {
+                    let p = config.out_dir.join(image_name(
+                        &setting.name,
+                        &spec.name,
+                        "volcast reference",
+                    ));
+                    save_rgba_png(&p, r, setting.size, setting.size)?;
+                }
                 if let Some((_, s)) = &reference {
                     rows[2].ms.push(Some(s.wall_ms));
+                    rows[2].cpu.push(s.cpu_ms);
                     rows[2].psnr.push(f64::INFINITY);
                 } else {
                     rows[2].ms.push(None);
+                    rows[2].cpu.push(None);
                 }
                 for (si, slot) in slots.iter_mut().enumerate().take(2) {
                     let _ = slot.render(&scene, &cam); // warm, as VTK's
                     let mut t = vec![];
+                    let mut c = vec![];
                     let mut last = None;
                     for _ in 0..config.repeats.max(1) {
                         if let Some((f, s)) = slot.render(&scene, &cam) {
                             t.push(s.wall_ms);
+                            c.extend(s.cpu_ms);
                             last = Some(f);
                         }
                     }
                     rows[si].ms.push(median(&t));
+                    rows[si].cpu.push(median(&c));
                     if let (Some(f), Some(r)) = (&last, &reference) {
                         rows[si].psnr.push(psnr_db(f, &r.0));
+                    }
+                    if let (0, Some(f)) = (vi, &last) {
+                        let p = config.out_dir.join(image_name(
+                            &setting.name,
+                            &spec.name,
+                            &rows[si].name,
+                        ));
+                        save_rgba_png(&p, &rgba_over_black(f), setting.size, setting.size)?;
                     }
                     if let Some(e) = &slot.error {
                         rows[si].error = Some(e.clone());
@@ -412,6 +472,7 @@ pub fn run(config: &PeersConfig, progress: &mut dyn FnMut(&str)) -> Result<Peers
                         let row = &mut rows[3 + mi];
                         if row.error.is_some() {
                             row.ms.push(None);
+                            row.cpu.push(None);
                             continue;
                         }
                         let img = config.out_dir.join(format!("vtk-{m}.rgba"));
@@ -428,7 +489,20 @@ pub fn run(config: &PeersConfig, progress: &mut dyn FnMut(&str)) -> Result<Peers
                                     .map(|a| a.iter().filter_map(|x| x.as_f64()).collect())
                                     .unwrap_or_default();
                                 row.ms.push(median(&t));
+                                let c: Vec<f64> = v["cpu_ms"]
+                                    .as_array()
+                                    .map(|a| a.iter().filter_map(|x| x.as_f64()).collect())
+                                    .unwrap_or_default();
+                                row.cpu.push(median(&c));
                                 if let (Ok(bytes), Some(r)) = (std::fs::read(&img), &ref_rgba) {
+                                    if vi == 0 && bytes.len() == r.len() {
+                                        let p = config.out_dir.join(image_name(
+                                            &setting.name,
+                                            &spec.name,
+                                            &row.name,
+                                        ));
+                                        save_rgba_png(&p, &bytes, setting.size, setting.size)?;
+                                    }
                                     if bytes.len() == r.len() {
                                         row.psnr.push(psnr_rgba(
                                             &bytes,
@@ -443,6 +517,7 @@ pub fn run(config: &PeersConfig, progress: &mut dyn FnMut(&str)) -> Result<Peers
                             Err(e) => {
                                 row.error = Some(e.to_string());
                                 row.ms.push(None);
+                                row.cpu.push(None);
                             }
                         }
                     }
@@ -470,6 +545,8 @@ pub fn run(config: &PeersConfig, progress: &mut dyn FnMut(&str)) -> Result<Peers
                 .iter()
                 .position(|m| m == "fixed")
                 .map(|i| i + 3);
+            let fixed_cpu: Option<Vec<f64>> =
+                fixed_idx.map(|i| rows[i].cpu.iter().map(|m| m.unwrap_or(f64::NAN)).collect());
             let fixed_ms: Option<Vec<f64>> =
                 fixed_idx.map(|i| rows[i].ms.iter().map(|m| m.unwrap_or(f64::NAN)).collect());
             let out_rows = rows
@@ -485,6 +562,16 @@ pub fn run(config: &PeersConfig, progress: &mut dyn FnMut(&str)) -> Result<Peers
                             .unzip();
                         median_ratio(&a, &b)
                     });
+                    let cpu: Vec<f64> = r.cpu.iter().map(|m| m.unwrap_or(f64::NAN)).collect();
+                    let cpu_ratio = fixed_cpu.as_ref().and_then(|f| {
+                        let (a, b): (Vec<f64>, Vec<f64>) = cpu
+                            .iter()
+                            .zip(f)
+                            .filter(|(a, b)| a.is_finite() && b.is_finite())
+                            .map(|(a, b)| (*a, *b))
+                            .unzip();
+                        median_ratio(&a, &b)
+                    });
                     let finite: Vec<f64> =
                         per_view.iter().copied().filter(|x| x.is_finite()).collect();
                     PeerRow {
@@ -492,6 +579,8 @@ pub fn run(config: &PeersConfig, progress: &mut dyn FnMut(&str)) -> Result<Peers
                         available: !finite.is_empty(),
                         error: r.error.clone(),
                         median_ms: median(&finite),
+                        median_cpu_ms: median(&cpu),
+                        cpu_ratio_to_vtk_fixed: cpu_ratio,
                         per_view_ms: finite,
                         ratio_to_vtk_fixed: ratio,
                         psnr_min_db: if r.psnr.is_empty() {
@@ -592,9 +681,8 @@ pub fn markdown(r: &PeersReport) -> String {
         );
         let _ = writeln!(
             s,
-            "| dataset | renderer | median ms | ÷ VTK fixed-point | PSNR min / median (dB) |"
-        );
-        let _ = writeln!(s, "|---|---|---|---|---|");
+            "| dataset | renderer | median ms | ÷ VTK fixed-point | CPU ms | CPU ÷ VTK fixed-point | PSNR min / median (dB) |");
+        let _ = writeln!(s, "|---|---|---|---|---|---|---|");
         for d in &st.datasets {
             for row in &d.rows {
                 let ms = if row.available {
@@ -604,11 +692,15 @@ pub fn markdown(r: &PeersReport) -> String {
                 };
                 let _ = writeln!(
                     s,
-                    "| {} | {} | {} | {} | {} / {} |",
+                    "| {} | {} | {} | {} | {} | {} | {} / {} |",
                     d.name,
                     row.renderer,
                     ms,
                     row.ratio_to_vtk_fixed
+                        .map(|x| format!("{x:.3}"))
+                        .unwrap_or_else(|| "n/a".into()),
+                    fmt_ms(row.median_cpu_ms),
+                    row.cpu_ratio_to_vtk_fixed
                         .map(|x| format!("{x:.3}"))
                         .unwrap_or_else(|| "n/a".into()),
                     fmt_db(row.psnr_min_db),
@@ -617,7 +709,37 @@ pub fn markdown(r: &PeersReport) -> String {
             }
         }
     }
-    let _ = writeln!(s, "\nTargets: volcast streaming ≤ 1/3 of VTK fixed-point (ratio ≤ 0.333) on every dataset; PSNR of volcast's default (early termination 0.99) ≥ 45 dB against its reference on every view.");
+    let _ = writeln!(s, "\n## Targets\n");
+    let _ = writeln!(s, "| setting | dataset | streaming ÷ VTK fixed-point, wall (target ≤ 0.333) | same in CPU time | streaming PSNR min (target ≥ 45 dB) |");
+    let _ = writeln!(s, "|---|---|---|---|---|");
+    for st in &r.settings {
+        for d in &st.datasets {
+            let Some(row) = d.rows.iter().find(|r| r.renderer == "volcast streaming") else {
+                continue;
+            };
+            let verdict = |ok: Option<bool>| match ok {
+                Some(true) => " (met)",
+                Some(false) => " (missed)",
+                None => "",
+            };
+            let _ = writeln!(
+                s,
+                "| {} | {} | {}{} | {}{} | {}{} |",
+                st.setting.name,
+                d.name,
+                row.ratio_to_vtk_fixed
+                    .map(|x| format!("{x:.3}"))
+                    .unwrap_or_else(|| "n/a".into()),
+                verdict(row.ratio_to_vtk_fixed.map(|x| x <= 1.0 / 3.0)),
+                row.cpu_ratio_to_vtk_fixed
+                    .map(|x| format!("{x:.3}"))
+                    .unwrap_or_else(|| "n/a".into()),
+                verdict(row.cpu_ratio_to_vtk_fixed.map(|x| x <= 1.0 / 3.0)),
+                fmt_db(row.psnr_min_db),
+                verdict(row.psnr_min_db.map(|x| x >= 45.0)),
+            );
+        }
+    }
     if !r.charts.is_empty() {
         let _ = writeln!(s, "\nCharts: {}", r.charts.join(", "));
     }
@@ -708,6 +830,18 @@ mod tests {
         scene.lighting = None;
         let cmd = load_command(&scene, Path::new("/x.raw"), 64, 2, &[]);
         assert!(cmd["shading"].is_null());
+    }
+
+    #[test]
+    fn image_names_are_plain() {
+        assert_eq!(
+            image_name("a", "foot", "VTK fixed-point (CPU)"),
+            "a_foot_vtk-fixed.png"
+        );
+        assert_eq!(
+            image_name("b", "fuel-256", "volcast streaming"),
+            "b_fuel-256_volcast-streaming.png"
+        );
     }
 
     #[test]

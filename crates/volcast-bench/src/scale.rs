@@ -373,9 +373,24 @@ pub fn markdown(r: &ScaleReport) -> String {
                 .unwrap_or_else(|| "n/a".into())
         );
     }
+    let worst = r
+        .image_sweep
+        .iter()
+        .filter(|p| p.engine == "streaming")
+        .filter_map(|p| p.per_pixel_vs_smallest)
+        .map(|x| (x - 1.0).abs())
+        .fold(None, |a: Option<f64>, x| Some(a.map_or(x, |a| a.max(x))));
     let _ = writeln!(
         s,
-        "\nTarget: frame time within ±25 % of linear in pixel count (per-pixel cost 0.75–1.25).\n"
+        "\nTarget: frame time within ±25 % of linear in pixel count (per-pixel cost 0.75–1.25 of \
+         the smallest image's). Streaming's largest deviation: {}.\n",
+        worst
+            .map(|w| format!(
+                "{:.0} %{}",
+                100.0 * w,
+                if w <= 0.25 { " (met)" } else { " (missed)" }
+            ))
+            .unwrap_or_else(|| "n/a".into())
     );
     let _ = writeln!(s, "## Volume size\n");
     let _ = writeln!(s, "| engine | volume | source | median ms | volume MiB | RSS before MiB | peak RSS MiB | peak − before MiB | octree MiB (% of volume) | bricked copy MiB | structures % of volume |");
@@ -400,6 +415,12 @@ pub fn markdown(r: &ScaleReport) -> String {
             p.structures_pct_of_volume
         );
     }
+    let _ = writeln!(
+        s,
+        "\nTarget: acceleration memory ≤ 15 % over the raw volume. The octree alone is the \
+         \"octree\" column; the bricked layout, when on, is a second copy of the volume with \
+         aprons (the \"bricked copy\" column), counted in \"structures\"."
+    );
     let _ = writeln!(s, "\nImage side {} in the volume sweep. \"peak − before\" is what rendering added to the process (structures, frame buffers, thread stacks, allocator slack).", r.volume_sweep.first().map(|p| p.image_side).unwrap_or(0));
     if !r.charts.is_empty() {
         let _ = writeln!(s, "\nCharts: {}", r.charts.join(", "));
