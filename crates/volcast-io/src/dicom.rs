@@ -343,7 +343,21 @@ fn check_lengths(b: &[u8]) -> Result<(), String> {
         if vr_sq {
             stack.push((e, false));
         } else {
-            pos = e;
+            // The parser reads binary numbers in whole units and moves on by the bytes it
+            // read, so a length that is not a multiple of the unit shifts what follows.
+            let vr = if explicit {
+                [b[pos - hdr + 4], b[pos - hdr + 5]]
+            } else {
+                implicit_vr(tag)
+            };
+            let unit = match &vr {
+                b"US" | b"OW" | b"SS" => 2,
+                b"AT" | b"FL" | b"OF" | b"SL" | b"OL" | b"UL" => 4,
+                b"FD" | b"OD" | b"SV" | b"OV" | b"UV" => 8,
+                _ => 1,
+            };
+            pos += len as usize - len as usize % unit;
+            debug_assert!(pos <= e);
         }
     }
     Ok(())
@@ -351,10 +365,22 @@ fn check_lengths(b: &[u8]) -> Result<(), String> {
 
 /// In implicit VR the dictionary tells which elements are sequences.
 fn implicit_is_sequence(tag: (u16, u16)) -> bool {
+    &implicit_vr(tag) == b"SQ"
+}
+
+/// The dictionary's VR of `tag` (`UN` when unknown or context-dependent).
+fn implicit_vr(tag: (u16, u16)) -> [u8; 2] {
     use dicom_core::dictionary::{DataDictionary, DataDictionaryEntry, VirtualVr};
-    dicom_dictionary_std::StandardDataDictionary
+    match dicom_dictionary_std::StandardDataDictionary
         .by_tag(dicom_core::Tag(tag.0, tag.1))
-        .is_some_and(|e| e.vr() == VirtualVr::Exact(dicom_core::VR::SQ))
+        .map(|e| e.vr())
+    {
+        Some(VirtualVr::Exact(vr)) => {
+            let s = vr.to_string().as_bytes();
+            [s[0], s[1]]
+        }
+        _ => *b"UN",
+    }
 }
 
 fn checked_end(start: usize, len: u32, limit: usize, tag: (u16, u16)) -> Result<usize, String> {
