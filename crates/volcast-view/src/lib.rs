@@ -104,6 +104,8 @@ pub struct ServerState {
     renderer: Arc<tokio::sync::Mutex<Renderer>>,
     active: AtomicUsize,
     opened: AtomicU64,
+    /// Connections whose worker is rendering or waiting for the renderer now.
+    rendering: AtomicUsize,
 }
 
 impl ServerState {
@@ -194,6 +196,7 @@ impl Server {
             renderer: Arc::new(tokio::sync::Mutex::new(renderer)),
             active: AtomicUsize::new(0),
             opened: AtomicU64::new(0),
+            rendering: AtomicUsize::new(0),
         });
         Ok(Server { listener, state })
     }

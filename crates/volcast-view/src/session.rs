@@ -265,7 +265,10 @@ async fn worker(
         };
         counters.taken.fetch_add(1, Ordering::Relaxed);
         let r = &p.req;
-        let budget = r.budget_ms.unwrap_or(state.config.budget_ms);
+        // Tabs that render at the same time take turns on one renderer: each gets its
+        // share of the budget, so every tab's previews keep to it.
+        let sharing = state.rendering.load(Ordering::SeqCst) + 1;
+        let budget = r.budget_ms.unwrap_or(state.config.budget_ms) / sharing as f64;
         if let Some(pv) = planner.preview(r.width, r.height, r.step, max_step, budget) {
             if !frame(
                 &state,
@@ -335,6 +338,7 @@ async fn frame(
     counters: &Counters,
     planner: &mut Planner,
 ) -> bool {
+    state.rendering.fetch_add(1, Ordering::SeqCst);
     let guard = state.renderer.clone().lock_owned().await;
     let volume = state.config.volume.clone();
     let mut options = state.config.options.clone();
@@ -364,6 +368,7 @@ async fn frame(
         Ok::<_, ServerError>((format, bytes, render_ms, encode_ms, stats))
     })
     .await;
+    state.rendering.fetch_sub(1, Ordering::SeqCst);
     let result = match result {
         Ok(r) => r,
         Err(e) => Err(ServerError::Render(format!("the render task failed: {e}"))),
