@@ -16,9 +16,21 @@ export CARGO_TARGET_DIR=${CARGO_TARGET_DIR:-$ROOT/target}
 echo "-- python: cargo fmt --check, clippy"
 (cd python && cargo fmt --check && cargo clippy --all-targets -- -D warnings)
 
-echo "-- python: cargo build -p volcast-cli --release"
-cargo build -p volcast-cli --release
-export VOLCAST_BIN="$CARGO_TARGET_DIR/release/volcast"
+# The CLI the parity tests compare against: $VOLCAST_BIN if set; else the binary that
+# `cargo test --workspace` (run just before by scripts/test-all) built, when no source is
+# newer than it; else a release build. Float arithmetic does not depend on the profile
+# (no fast-math), so any up-to-date build gives the same pixels.
+if [ -z "${VOLCAST_BIN:-}" ]; then
+  DEBUG_BIN="$CARGO_TARGET_DIR/debug/volcast"
+  if [ -x "$DEBUG_BIN" ] && [ -z "$(find crates Cargo.toml Cargo.lock -newer "$DEBUG_BIN" -print -quit)" ]; then
+    echo "-- python: CLI $DEBUG_BIN is up to date"
+    export VOLCAST_BIN="$DEBUG_BIN"
+  else
+    echo "-- python: cargo build -p volcast-cli --release"
+    cargo build -p volcast-cli --release
+    export VOLCAST_BIN="$CARGO_TARGET_DIR/release/volcast"
+  fi
+fi
 
 echo "-- python: pip install ./python"
 "$PY" -m pip install --quiet --no-build-isolation --force-reinstall --no-deps ./python
