@@ -258,6 +258,25 @@ impl Occupancy {
                     .map(|&(lo, hi)| lo <= hi && p.any_opaque(f64::NEG_INFINITY, hi as f64))
                     .collect()
             }
+            // MinIP mirrors MIP: a leaf whose minimum lies above every value with
+            // non-zero opacity cannot change the classified minimum.
+            (Emptiness::Opacity, Mode::MinIp) => {
+                let b = &table.base;
+                let p = OpacityPrefix::new(b.entries.iter().map(|e| e[3]), b.lo, b.hi);
+                tree.minmax
+                    .iter()
+                    .map(|&(lo, hi)| lo <= hi && p.any_opaque(lo as f64, f64::INFINITY))
+                    .collect()
+            }
+            // Every sample enters the mean: nothing is empty.
+            (Emptiness::Opacity, Mode::Average) => vec![true; tree.minmax.len()],
+            // The first sample at or above the value lies in a leaf whose maximum
+            // reaches it (a trilinear value never exceeds its cell's corners).
+            (Emptiness::Opacity, Mode::Isosurface { value }) => tree
+                .minmax
+                .iter()
+                .map(|&(lo, hi)| lo <= hi && hi as f64 >= value)
+                .collect(),
         };
         Occupancy::from_leaves(tree, leaf)
     }

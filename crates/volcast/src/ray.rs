@@ -79,6 +79,86 @@ pub fn sample_span(volume: &Volume, ray: &Ray, dt: f64) -> Option<RaySpan> {
     })
 }
 
+/// The samples of `span` that lie inside the scene's crop box and clipping plane, as an
+/// index range; all of `0..span.count` when nothing is clipped. Both regions are convex,
+/// so what is kept of a ray is one interval.
+pub fn clipped_samples(
+    volume: &Volume,
+    clip: &crate::scene::Clip,
+    ray: &Ray,
+    span: &RaySpan,
+    dt: f64,
+) -> std::ops::Range<usize> {
+    if clip.is_none() {
+        return 0..span.count;
+    }
+    let (mut t0, mut t1) = (f64::NEG_INFINITY, f64::INFINITY);
+    if let Some(c) = &clip.crop {
+        let s = volume.spacing();
+        let lo = Vec3::new(
+            (c[0][0] - 0.5) * s[0],
+            (c[1][0] - 0.5) * s[1],
+            (c[2][0] - 0.5) * s[2],
+        );
+        let hi = Vec3::new(
+            (c[0][1] + 0.5) * s[0],
+            (c[1][1] + 0.5) * s[1],
+            (c[2][1] + 0.5) * s[2],
+        );
+        // Box test without the t >= 0 clamp of `intersect_box`: only the interval matters.
+        for axis in 0..3 {
+            let (o, d) = (ray.origin.get(axis), ray.dir.get(axis));
+            let (l, h) = (lo.get(axis), hi.get(axis));
+            if d == 0.0 {
+                if o < l || o > h {
+                    return 0..0;
+                }
+                continue;
+            }
+            let (mut a, mut b) = ((l - o) / d, (h - o) / d);
+            if a > b {
+                std::mem::swap(&mut a, &mut b);
+            }
+            t0 = t0.max(a);
+            t1 = t1.min(b);
+        }
+    }
+    if let Some(p) = &clip.plane {
+        // The plane in model space: n·(x − q) ≤ 0 with n, q mapped from world.
+        let q = volume.world_to_model(Vec3::from(p.point));
+        let n_world = Vec3::from(p.normal);
+        // Normals map with the inverse transpose; model → world is the direction matrix D,
+        // so n_model = Dᵀ n_world.
+        let n = volume.direction().transpose() * n_world;
+        let denom = n.dot(ray.dir);
+        let at_origin = n.dot(ray.origin - q);
+        if denom.abs() < 1e-300 {
+            if at_origin > 0.0 {
+                return 0..0;
+            }
+        } else {
+            let t = -at_origin / denom;
+            if denom > 0.0 {
+                t1 = t1.min(t);
+            } else {
+                t0 = t0.max(t);
+            }
+        }
+    }
+    if t0 >= t1 {
+        return 0..0;
+    }
+    let first = |t: f64| -> usize {
+        if t <= span.t_entry {
+            0
+        } else {
+            (((t - span.t_entry) / dt).ceil() as usize).min(span.count)
+        }
+    };
+    let (a, b) = (first(t0), first(t1));
+    a..b.max(a)
+}
+
 /// Index-space position of the point at `t` along a model-space ray.
 #[inline]
 pub fn index_point(ray: &Ray, t: f64, inv_spacing: Vec3) -> Vec3 {

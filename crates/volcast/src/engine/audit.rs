@@ -128,7 +128,10 @@ fn check<T: Voxel>(
             let value = trilinear(data, dims, p);
             let opaque = match scene.mode {
                 Mode::Dvr => table.classify(value)[3] > 0.0,
-                Mode::Mip => table.base.lookup(value)[3] > 0.0,
+                Mode::Mip | Mode::MinIp => table.base.lookup(value)[3] > 0.0,
+                // Every sample counts towards the mean.
+                Mode::Average => true,
+                Mode::Isosurface { value: iso } => value >= iso,
             };
             let leaf = leaf_of(p, dims, occ.leaf_size);
             let occupied = occ.leaf_occupied(leaf);

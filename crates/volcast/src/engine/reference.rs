@@ -13,7 +13,7 @@ use crate::composite::Accumulator;
 use crate::frame::Frame;
 use crate::interp::{gradient, trilinear, Voxel};
 use crate::math::Vec3;
-use crate::ray::{index_point, pixel_model_ray, sample_span};
+use crate::ray::{clipped_samples, index_point, pixel_model_ray, sample_span};
 use crate::scene::{Mode, Scene};
 use crate::stats::Stats;
 use crate::volume::{Volume, VoxelData};
@@ -25,7 +25,13 @@ const TILE: u32 = 16;
 pub type Progress<'a> = &'a (dyn Fn(u64, u64) + Sync);
 
 /// Renders one pixel: the exact value of the sample sum the fast engines approximate.
-pub fn render_pixel(scene: &Scene, table: &ClassificationTable, camera: &Camera, px: u32, py: u32) -> [f32; 4] {
+pub fn render_pixel(
+    scene: &Scene,
+    table: &ClassificationTable,
+    camera: &Camera,
+    px: u32,
+    py: u32,
+) -> [f32; 4] {
     let v = &*scene.volume;
     match v.data() {
         VoxelData::U8(d) => pixel(d, v, scene, table, camera, px, py),
@@ -52,11 +58,24 @@ fn pixel<T: Voxel>(
     let dims = volume.dims();
     let spacing = Vec3::from(volume.spacing());
     let inv = Vec3::new(1.0 / spacing.x, 1.0 / spacing.y, 1.0 / spacing.z);
+    let samples = clipped_samples(volume, &scene.clip, &ray, &span, dt);
+    let value_at = |i: usize| trilinear(data, dims, index_point(&ray, span.t(i, dt), inv));
+    // A single classified value, as MIP, MinIP and average show it.
+    let classified = |v: Option<f64>| -> [f32; 4] {
+        let Some(v) = v else { return [0.0; 4] };
+        let c = table.base.lookup(v);
+        [
+            (c[0] * c[3]) as f32,
+            (c[1] * c[3]) as f32,
+            (c[2] * c[3]) as f32,
+            c[3] as f32,
+        ]
+    };
     match scene.mode {
         Mode::Dvr => {
             let mut acc = Accumulator::default();
             let to_eye = -ray.dir;
-            for i in 0..span.count {
+            for i in samples {
                 let p = index_point(&ray, span.t(i, dt), inv);
                 let value = trilinear(data, dims, p);
                 let c = table.classify(value);
@@ -71,22 +90,45 @@ fn pixel<T: Voxel>(
             }
             acc.to_rgba()
         }
-        Mode::Mip => {
-            let mut best = f64::NEG_INFINITY;
-            for i in 0..span.count {
-                let p = index_point(&ray, span.t(i, dt), inv);
-                best = best.max(trilinear(data, dims, p));
+        Mode::Mip => classified(samples.map(value_at).reduce(f64::max)),
+        Mode::MinIp => classified(samples.map(value_at).reduce(f64::min)),
+        Mode::Average => {
+            let n = samples.len();
+            let sum: f64 = samples.map(value_at).sum();
+            classified((n > 0).then(|| sum / n as f64))
+        }
+        Mode::Isosurface { value: iso } => {
+            let first = samples.clone().find(|&i| value_at(i) >= iso);
+            let Some(i) = first else { return [0.0; 4] };
+            // Bisection between the last sample below the value and the first at or
+            // above it; a ray that starts inside the surface hits where it starts.
+            let mut t_hi = span.t(i, dt);
+            if i > samples.start {
+                let mut t_lo = span.t(i - 1, dt);
+                for _ in 0..ISO_BISECTIONS {
+                    let t = 0.5 * (t_lo + t_hi);
+                    if trilinear(data, dims, index_point(&ray, t, inv)) >= iso {
+                        t_hi = t;
+                    } else {
+                        t_lo = t;
+                    }
+                }
             }
-            let c = table.base.lookup(best);
-            [
-                (c[0] * c[3]) as f32,
-                (c[1] * c[3]) as f32,
-                (c[2] * c[3]) as f32,
-                c[3] as f32,
-            ]
+            let p = index_point(&ray, t_hi, inv);
+            let c = table.base.lookup(iso);
+            let light = scene.lighting.unwrap_or_default();
+            let rgb = light.shade(
+                [c[0], c[1], c[2]],
+                gradient(data, dims, p, spacing),
+                -ray.dir,
+            );
+            [rgb[0] as f32, rgb[1] as f32, rgb[2] as f32, 1.0]
         }
     }
 }
+
+/// Bisection steps refining an isosurface hit: 2^-12 of a step is far below a pixel.
+pub const ISO_BISECTIONS: usize = 12;
 
 /// Renders the whole frame on the current rayon pool.
 pub fn render(scene: &Scene, camera: &Camera, progress: Option<Progress>) -> (Frame, Stats) {

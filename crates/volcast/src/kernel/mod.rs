@@ -18,7 +18,7 @@ use std::sync::OnceLock;
 use crate::camera::Ray;
 use crate::classify::ClassificationTable;
 use crate::options::RenderOptions;
-use crate::ray::{index_point, RaySpan};
+use crate::ray::{clipped_samples, index_point, RaySpan};
 use crate::refine::{BitTable, LeafHash, HASH_PRIME};
 use crate::scene::{Mode, Scene};
 use crate::shading::MIN_GRADIENT;
@@ -29,6 +29,7 @@ mod avx2;
 #[cfg(target_arch = "x86_64")]
 mod avx512;
 pub mod layout;
+mod modes;
 mod scalar;
 mod simd;
 
@@ -423,6 +424,31 @@ impl<'a> KernelContext<'a> {
         ranges: &[Range<u32>],
         filter: Option<&LeafFilter>,
     ) -> RayResult {
+        // Crop box and clipping plane keep one interval of the ray's samples.
+        let clipped: Vec<Range<u32>>;
+        let mut first_sample = 0u32;
+        let ranges = if self.scene.clip.is_none() {
+            ranges
+        } else {
+            let keep = clipped_samples(
+                &self.scene.volume,
+                &self.scene.clip,
+                ray,
+                span,
+                self.shared.dt,
+            );
+            let (a, b) = (keep.start as u32, keep.end as u32);
+            first_sample = a;
+            clipped = ranges
+                .iter()
+                .map(|r| r.start.max(a)..r.end.min(b))
+                .filter(|r| r.start < r.end)
+                .collect();
+            &clipped
+        };
+        if !matches!(self.scene.mode, Mode::Dvr | Mode::Mip) {
+            return modes::render(self.scene, &self.table, ray, span, ranges, first_sample);
+        }
         let view = self.layout().view();
         let local;
         let filter = match filter {
@@ -477,7 +503,7 @@ impl<'a> KernelContext<'a> {
     fn finish(&self, raw: Raw) -> RayResult {
         let rgba = match self.scene.mode {
             Mode::Dvr => [raw.rgb[0], raw.rgb[1], raw.rgb[2], 1.0 - raw.transmittance],
-            Mode::Mip => {
+            Mode::Mip | Mode::MinIp | Mode::Average | Mode::Isosurface { .. } => {
                 if raw.max == f32::NEG_INFINITY {
                     [0.0; 4]
                 } else {

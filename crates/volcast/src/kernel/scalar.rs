@@ -164,7 +164,9 @@ fn run<T: Native>(
             out.evaluated += 1;
             let value = corners(data, v, v.cell_offset(ci, cj, ck), [fx, fy, fz]);
             match sh.mode {
-                Mode::Mip => best = best.max(value),
+                Mode::Mip | Mode::MinIp | Mode::Average | Mode::Isosurface { .. } => {
+                    best = best.max(value)
+                }
                 Mode::Dvr => {
                     let c = classify(sh, value);
                     if c[3] <= 0.0 {

@@ -1,0 +1,132 @@
+//! The kernel's path for the projection modes beyond DVR and MIP — minimum and average
+//! intensity, isosurfaces — in double precision, sample for sample the reference's
+//! arithmetic over the ranges the producer keeps. These modes read one value per sample
+//! and stop at most once, so they gain from empty-space skipping, not from SIMD.
+
+use std::ops::Range;
+
+use crate::camera::Ray;
+use crate::classify::ClassificationTable;
+use crate::engine::reference::ISO_BISECTIONS;
+use crate::interp::{gradient, trilinear, Voxel};
+use crate::math::Vec3;
+use crate::ray::{index_point, RaySpan};
+use crate::scene::{Mode, Scene};
+use crate::volume::VoxelData;
+
+use super::RayResult;
+
+/// Renders one ray in MinIP, average or isosurface mode over `ranges`.
+pub(crate) fn render(
+    scene: &Scene,
+    table: &ClassificationTable,
+    ray: &Ray,
+    span: &RaySpan,
+    ranges: &[Range<u32>],
+    first_sample: u32,
+) -> RayResult {
+    match scene.volume.data() {
+        VoxelData::U8(d) => run(d, scene, table, ray, span, ranges, first_sample),
+        VoxelData::U16(d) => run(d, scene, table, ray, span, ranges, first_sample),
+        VoxelData::I16(d) => run(d, scene, table, ray, span, ranges, first_sample),
+        VoxelData::F32(d) => run(d, scene, table, ray, span, ranges, first_sample),
+    }
+}
+
+fn run<T: Voxel>(
+    data: &[T],
+    scene: &Scene,
+    table: &ClassificationTable,
+    ray: &Ray,
+    span: &RaySpan,
+    ranges: &[Range<u32>],
+    first_sample: u32,
+) -> RayResult {
+    let volume = &*scene.volume;
+    let dims = volume.dims();
+    let spacing = Vec3::from(volume.spacing());
+    let inv = Vec3::new(1.0 / spacing.x, 1.0 / spacing.y, 1.0 / spacing.z);
+    let dt = scene.step();
+    let at = |t: f64| trilinear(data, dims, index_point(ray, t, inv));
+    let mut out = RayResult::default();
+    let samples = ranges
+        .iter()
+        .flat_map(|r| r.start..r.end.min(span.count as u32));
+    let classified = |v: Option<f64>| -> [f32; 4] {
+        let Some(v) = v else { return [0.0; 4] };
+        let c = table.base.lookup(v);
+        [
+            (c[0] * c[3]) as f32,
+            (c[1] * c[3]) as f32,
+            (c[2] * c[3]) as f32,
+            c[3] as f32,
+        ]
+    };
+    out.rgba = match scene.mode {
+        Mode::MinIp => {
+            let mut best: Option<f64> = None;
+            for i in samples {
+                out.samples_evaluated += 1;
+                let v = at(span.t(i as usize, dt));
+                best = Some(best.map_or(v, |b| b.min(v)));
+            }
+            classified(best)
+        }
+        Mode::Average => {
+            let (mut sum, mut n) = (0.0, 0u32);
+            for i in samples {
+                sum += at(span.t(i as usize, dt));
+                n += 1;
+            }
+            out.samples_evaluated = n;
+            classified((n > 0).then(|| sum / n as f64))
+        }
+        Mode::Isosurface { value: iso } => {
+            let mut hit = None;
+            for i in samples {
+                out.samples_evaluated += 1;
+                if at(span.t(i as usize, dt)) >= iso {
+                    hit = Some(i);
+                    break;
+                }
+            }
+            match hit {
+                None => [0.0; 4],
+                Some(i) => {
+                    // The sample before the hit may have been skipped (its leaf lies
+                    // below the value), so it is evaluated here from its position.
+                    let mut t_hi = span.t(i as usize, dt);
+                    if i > first_sample {
+                        let mut t_lo = span.t(i as usize - 1, dt);
+                        for _ in 0..ISO_BISECTIONS {
+                            let t = 0.5 * (t_lo + t_hi);
+                            if at(t) >= iso {
+                                t_hi = t;
+                            } else {
+                                t_lo = t;
+                            }
+                        }
+                    }
+                    let p = index_point(ray, t_hi, inv);
+                    let c = table.base.lookup(iso);
+                    let light = scene.lighting.unwrap_or_default();
+                    let rgb = light.shade(
+                        [c[0], c[1], c[2]],
+                        gradient(data, dims, p, spacing),
+                        -ray.dir,
+                    );
+                    [rgb[0] as f32, rgb[1] as f32, rgb[2] as f32, 1.0]
+                }
+            }
+        }
+        Mode::Dvr | Mode::Mip => unreachable_mode(),
+    };
+    out
+}
+
+/// DVR and MIP take the SIMD paths; reaching here with them is a dispatch bug, answered
+/// with a transparent pixel rather than a panic in a render thread.
+fn unreachable_mode() -> [f32; 4] {
+    debug_assert!(false, "DVR and MIP are rendered by the SIMD paths");
+    [0.0; 4]
+}

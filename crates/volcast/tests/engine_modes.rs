@@ -1,0 +1,204 @@
+//! MinIP, average, isosurface, crop boxes and clipping planes through the fast engines:
+//! every engine and option set must give the reference image (≤ 1/255 per channel) with
+//! early termination off, on the phantoms and, when present, two paper datasets.
+
+use std::sync::Arc;
+
+use volcast::camera::{Camera, Orbit};
+use volcast::options::{Approximation, Pipeline};
+use volcast::scene::{Clip, ClipPlane};
+use volcast::{EngineKind, Mode, RenderOptions, Renderer, Scene, Volume};
+
+fn paper(name: &str) -> Option<Volume> {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/paper");
+    let path = dir.join(name);
+    let bytes = std::fs::read(&path).ok()?;
+    let dims: Vec<usize> = name
+        .split('_')
+        .nth(1)?
+        .split('x')
+        .map(|d| d.parse().unwrap())
+        .collect();
+    Some(Volume::new([dims[0], dims[1], dims[2]], volcast::VoxelData::U8(bytes)).unwrap())
+}
+
+fn option_sets() -> Vec<RenderOptions> {
+    let base = RenderOptions {
+        early_termination: None,
+        ..RenderOptions::default()
+    };
+    vec![
+        RenderOptions {
+            engine: EngineKind::Conventional,
+            ..base.clone()
+        },
+        RenderOptions {
+            engine: EngineKind::Streaming,
+            ..base.clone()
+        },
+        RenderOptions {
+            engine: EngineKind::Streaming,
+            k: 1,
+            refine: false,
+            pipeline: Pipeline::Split,
+            ..base.clone()
+        },
+        RenderOptions {
+            engine: EngineKind::Streaming,
+            approximation: Approximation::Frustum,
+            bricked: true,
+            brick_size: 16,
+            leaf_size: 4,
+            ..base.clone()
+        },
+    ]
+}
+
+/// Renders `scene` from a few seeded views with every option set and checks each
+/// against the reference.
+/// As [`check`]; with `nontrivial`, the reference images must also show something (a
+/// test of an empty picture would prove nothing).
+fn check_with(name: &str, scene: &Scene, views: usize, nontrivial: bool) {
+    let mut shown = 0usize;
+    let reference = RenderOptions {
+        engine: EngineKind::Reference,
+        early_termination: None,
+        ..RenderOptions::default()
+    };
+    let mut renderer = Renderer::new();
+    let mut seed = 0x1234_5678_u64;
+    let mut rnd = move || {
+        seed ^= seed << 13;
+        seed ^= seed >> 7;
+        seed ^= seed << 17;
+        (seed >> 11) as f64 / (1u64 << 53) as f64
+    };
+    for v in 0..views {
+        let orbit = Orbit {
+            azimuth_deg: 360.0 * rnd(),
+            elevation_deg: 160.0 * rnd() - 80.0,
+            zoom: 0.8 + 1.6 * rnd(),
+            orthographic: v % 2 == 1,
+            ..Orbit::default()
+        };
+        let cam = Camera::orbit(&scene.volume, &orbit, 40, 36).unwrap();
+        let (want, _) = renderer.render(scene, &cam, &reference).unwrap();
+        shown += want.pixels().iter().filter(|p| p[3] > 0.02).count();
+        for (o, options) in option_sets().iter().enumerate() {
+            let (got, _) = renderer.render(scene, &cam, options).unwrap();
+            for bg in [[0.0, 0.0, 0.0], [1.0, 1.0, 1.0]] {
+                let d = got.max_channel_difference_8bit(&want, bg);
+                assert!(
+                    d <= 1,
+                    "{name} {:?} view {v} options {o}: {d}/255",
+                    scene.mode
+                );
+            }
+        }
+    }
+    if nontrivial {
+        let mode = scene.mode;
+        assert!(
+            shown > 40 * views,
+            "{name} {mode:?}: the reference image is nearly empty"
+        );
+    }
+}
+
+/// The transfer function a user would pick for a mode: the data's own preset for
+/// surfaces and compositing, a grey ramp for the projections.
+fn tf_for(mode: Mode, preset: &str) -> volcast::TransferFunction {
+    let name = match mode {
+        Mode::Mip | Mode::MinIp | Mode::Average => "grayscale",
+        _ => preset,
+    };
+    volcast::presets::preset(name).unwrap()
+}
+
+fn modes_for(iso: f64) -> [Mode; 4] {
+    [
+        Mode::MinIp,
+        Mode::Average,
+        Mode::Isosurface { value: iso },
+        Mode::Mip,
+    ]
+}
+
+#[test]
+fn projection_modes_and_isosurfaces_match_the_reference() {
+    let phantom = Arc::new(volcast::phantom::shepp_logan(32));
+    let ml = Arc::new(volcast::phantom::marschner_lobb(24));
+    for (name, volume, preset, iso) in [
+        ("shepp-logan", phantom, "shepp-logan", 60.0),
+        ("marschner-lobb", ml, "grayscale", 0.5),
+    ] {
+        for mode in modes_for(iso) {
+            let mut scene = Scene::new(volume.clone(), tf_for(mode, preset));
+            scene.mode = mode;
+            scene.step_voxels = 0.7;
+            // The phantom's minimum along any ray is the air around it: MinIP shows
+            // nothing there, by definition.
+            check_with(
+                name,
+                &scene,
+                4,
+                !(name == "shepp-logan" && mode == Mode::MinIp),
+            );
+        }
+    }
+    for (file, preset, iso) in [
+        ("fuel_64x64x64_uint8.raw", "fuel", 40.0),
+        ("engine_256x256x128_uint8.raw", "engine", 170.0),
+    ] {
+        let Some(v) = paper(file) else {
+            eprintln!("skipping {file}: ../shared/data is absent");
+            continue;
+        };
+        let v = Arc::new(v);
+        for mode in modes_for(iso) {
+            let mut scene = Scene::new(v.clone(), tf_for(mode, preset));
+            scene.mode = mode;
+            check_with(file, &scene, 2, mode != Mode::MinIp);
+        }
+    }
+}
+
+#[test]
+fn crop_and_clip_match_the_reference_in_every_mode() {
+    let v = Arc::new(volcast::phantom::shepp_logan(32));
+    let centre = v.world_center().to_array();
+    let clips = [
+        Clip {
+            crop: Some([[4.0, 27.0], [0.0, 15.5], [6.0, 31.0]]),
+            plane: None,
+        },
+        Clip {
+            crop: None,
+            plane: Some(ClipPlane {
+                point: centre,
+                normal: [0.3, -1.0, 0.2],
+            }),
+        },
+        Clip {
+            crop: Some([[0.0, 20.0], [0.0, 31.0], [0.0, 31.0]]),
+            plane: Some(ClipPlane {
+                point: centre,
+                normal: [0.0, 0.0, 1.0],
+            }),
+        },
+    ];
+    for clip in clips {
+        for mode in [
+            Mode::Dvr,
+            Mode::Mip,
+            Mode::MinIp,
+            Mode::Isosurface { value: 60.0 },
+        ] {
+            let mut scene = Scene::new(v.clone(), tf_for(mode, "shepp-logan"));
+            scene.mode = mode;
+            scene.clip = clip;
+            scene.lighting = (mode == Mode::Dvr).then(volcast::Lighting::default);
+            check_with("shepp-logan clipped", &scene, 3, mode != Mode::MinIp);
+        }
+    }
+}
