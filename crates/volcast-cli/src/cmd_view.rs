@@ -69,7 +69,16 @@ pub fn run(a: ViewArgs) -> Result<i32> {
     }
     let options = a.engine.options()?;
     let loaded = a.volume.load(&input)?;
-    let mut config = volcast_view::ViewConfig::new(Arc::new(loaded.volume), &input);
+    // The page shows the file's name, not where it lives.
+    let name = if input.starts_with("builtin:") {
+        input.clone()
+    } else {
+        std::path::Path::new(&input)
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_else(|| input.clone())
+    };
+    let mut config = volcast_view::ViewConfig::new(Arc::new(loaded.volume), &name);
     config.host = host;
     config.port = a.port;
     config.budget_ms = a.budget_ms;
