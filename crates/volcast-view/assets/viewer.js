@@ -24,6 +24,8 @@
     budget: num("budget", 50),
     preset: params.get("preset") || null,
     tf: null, // {name, domain: "absolute", points} once edited
+    iso: 0.5, // relative to the value range
+    crop: [[0, 1], [0, 1], [0, 1]],
     background: [0, 0, 0],
   };
   let info = null;
@@ -79,6 +81,11 @@
       background: state.background,
     };
     if (state.engine) msg.engine = state.engine;
+    if (state.mode === "iso") {
+      const [lo, hi] = info.volume.value_range;
+      msg.iso_value = lo + state.iso * (hi - lo);
+    }
+    if (state.crop.some((r) => r[0] > 0 || r[1] < 1)) msg.crop = state.crop;
     if (state.tf) msg.tf = state.tf; else msg.preset = state.preset;
     if (purpose === "view") viewer.lastSent = msg.id;
     sentAt.set(msg.id, performance.now());
@@ -216,8 +223,7 @@
     }
     if (!state.engine) state.engine = m.default_engine;
     es.value = state.engine;
-    $("iso-note").textContent = m.features.iso ? "" : `Isosurface: not available — ${m.features.iso_note}.`;
-    $("crop-note").textContent = m.features.crop ? "" : `Not available — ${m.features.crop_note}.`;
+    showIso();
     const st = $("step");
     st.min = Math.log2(Math.max(m.limits.min_step, 0.25));
     st.max = Math.log2(Math.min(m.limits.max_step, 8));
@@ -274,7 +280,26 @@
   }
 
   // ---------- controls ------------------------------------------------------------
-  $("mode").addEventListener("change", (e) => { state.mode = e.target.value; request(false); });
+  function showIso() {
+    $("iso").disabled = state.mode !== "iso";
+    if (info) {
+      const [lo, hi] = info.volume.value_range;
+      $("iso-out").textContent = fmtNum(lo + state.iso * (hi - lo));
+    }
+  }
+  $("mode").addEventListener("change", (e) => { state.mode = e.target.value; showIso(); request(false); });
+  $("iso").addEventListener("input", (e) => { state.iso = +e.target.value; showIso(); requestSoon(); });
+  $("iso").addEventListener("change", () => request(false));
+  for (const el of document.querySelectorAll("#crop input")) {
+    el.addEventListener("input", (e) => {
+      const a = +e.target.dataset.axis, end = +e.target.dataset.end;
+      const r = state.crop[a];
+      r[end] = +e.target.value;
+      if (r[0] > r[1]) { r[1 - end] = r[end]; document.querySelector(`#crop input[data-axis="${a}"][data-end="${1 - end}"]`).value = r[end]; }
+      requestSoon();
+    });
+    el.addEventListener("change", () => request(false));
+  }
   const shading = $("shading");
   shading.checked = state.shading;
   shading.addEventListener("change", (e) => { state.shading = e.target.checked; request(false); });

@@ -106,12 +106,7 @@ pub fn info_json(config: &ViewConfig, renderer: &mut Renderer) -> String {
             "min_step": l.min_step,
             "max_step": l.max_step,
         },
-        "features": {
-            "iso": false,
-            "iso_note": "the core has no isosurface mode yet",
-            "crop": false,
-            "crop_note": "the core has no crop box yet",
-        },
+        "features": {"iso": true, "crop": true},
     })
     .to_string()
 }

@@ -131,10 +131,10 @@ pub struct RenderMsg {
     pub height: u32,
     #[serde(default)]
     pub camera: CameraMsg,
-    /// `"dvr"`, `"mip"` (and `"iso"`, refused until the core has it).
+    /// `"dvr"`, `"mip"`, `"minip"`, `"average"` or `"iso"` (with `iso_value`).
     #[serde(default = "dvr")]
     pub mode: String,
-    /// Value of the isosurface (unused until the core has isosurfaces).
+    /// Value of the isosurface, in data units (mode `"iso"`).
     #[serde(default)]
     pub iso_value: Option<f64>,
     /// A named preset; ignored when `tf` is given.
@@ -150,7 +150,7 @@ pub struct RenderMsg {
     /// `"reference" | "conventional" | "streaming"`; absent: the server's default.
     #[serde(default)]
     pub engine: Option<String>,
-    /// Crop box in relative coordinates (refused until the core has cropping).
+    /// Crop box: per axis `[lo, hi]` in [0, 1] of the volume's box.
     #[serde(default)]
     pub crop: Option<[[f64; 2]; 3]>,
     /// True while the user drags: previews only, the full frame once input pauses.
@@ -190,6 +190,8 @@ pub struct RenderRequest {
     pub orbit: Orbit,
     pub mode: Mode,
     pub tf: TransferFunction,
+    /// Crop box, relative (see [`RenderMsg::crop`]).
+    pub crop: Option<[[f64; 2]; 3]>,
     pub shading: bool,
     pub step: f64,
     pub engine: Option<volcast::EngineKind>,
@@ -254,21 +256,29 @@ impl RenderMsg {
         let mode = match self.mode.as_str() {
             "dvr" => Mode::Dvr,
             "mip" => Mode::Mip,
-            "iso" => {
-                return bad(
-                    "isosurface mode is not available: the core has no isosurface mode yet".into(),
-                )
-            }
+            "minip" => Mode::MinIp,
+            "average" => Mode::Average,
+            "iso" => match self.iso_value {
+                Some(v) => Mode::Isosurface {
+                    value: finite_in("iso_value", v, -1e30, 1e30)?,
+                },
+                None => return bad("mode iso needs an iso_value".into()),
+            },
             other => {
                 let shown: String = other.chars().take(32).collect();
-                return bad(format!("unknown mode '{shown}' (use dvr or mip)"));
+                return bad(format!(
+                    "unknown mode '{shown}' (use dvr, mip, minip, average or iso)"
+                ));
             }
         };
-        if let Some(v) = self.iso_value {
-            finite_in("iso_value", v, -1e30, 1e30)?;
-        }
-        if self.crop.is_some() {
-            return bad("cropping is not available: the core has no crop box yet".into());
+        if let Some(c) = &self.crop {
+            for (axis, r) in c.iter().enumerate() {
+                let lo = finite_in("crop", r[0], 0.0, 1.0)?;
+                let hi = finite_in("crop", r[1], 0.0, 1.0)?;
+                if lo > hi {
+                    return bad(format!("crop on axis {axis}: {lo} is above {hi}"));
+                }
+            }
         }
         let tf = match (&self.tf, &self.preset) {
             (Some(t), _) => {
@@ -320,6 +330,7 @@ impl RenderMsg {
             orbit,
             mode,
             tf,
+            crop: self.crop,
             shading: self.shading,
             step,
             engine,
@@ -412,6 +423,13 @@ mod tests {
         assert_eq!(r.step, 0.5);
         assert_eq!(r.mode, Mode::Dvr);
         assert_eq!(r.tf.name, "grayscale");
+        let r = msg(
+            r#"{"type":"render","width":8,"height":8,"preset":"grayscale","mode":"iso",
+            "iso_value":100,"crop":[[0,0.5],[0.25,1],[0,1]]}"#,
+        )
+        .unwrap();
+        assert_eq!(r.mode, Mode::Isosurface { value: 100.0 });
+        assert_eq!(r.crop, Some([[0.0, 0.5], [0.25, 1.0], [0.0, 1.0]]));
     }
 
     #[test]
@@ -447,11 +465,15 @@ mod tests {
             ),
             (
                 r#"{"type":"render","width":9,"height":5,"preset":"grayscale","mode":"iso"}"#,
-                "isosurface",
+                "needs an iso_value",
             ),
             (
-                r#"{"type":"render","width":9,"height":5,"preset":"grayscale","crop":[[0,1],[0,1],[0,1]]}"#,
-                "cropping",
+                r#"{"type":"render","width":9,"height":5,"preset":"grayscale","crop":[[0,1],[0.6,0.2],[0,1]]}"#,
+                "crop on axis 1",
+            ),
+            (
+                r#"{"type":"render","width":9,"height":5,"preset":"grayscale","crop":[[0,1],[0,1],[0,7]]}"#,
+                "crop",
             ),
             (
                 r#"{"type":"render","width":9,"height":5,"preset":"grayscale","engine":"warp"}"#,

@@ -205,6 +205,17 @@ async fn reject(
     let _ = out.send(error_text(id, msg)).await;
 }
 
+/// A relative crop box ([0, 1] of the volume's box per axis) in voxel index units: the box
+/// spans [-0.5, n - 0.5] (cell convention).
+pub(crate) fn crop_to_index(crop: [[f64; 2]; 3], dims: [usize; 3]) -> [[f64; 2]; 3] {
+    let mut out = [[0.0; 2]; 3];
+    for axis in 0..3 {
+        let n = dims[axis] as f64;
+        out[axis] = [-0.5 + crop[axis][0] * n, -0.5 + crop[axis][1] * n];
+    }
+    out
+}
+
 enum Job {
     View,
     Save(Arc<Pending>),
@@ -355,6 +366,9 @@ async fn frame(
         scene.mode = r.mode;
         scene.step_voxels = step;
         scene.lighting = r.shading.then(Lighting::default);
+        if let Some(c) = r.crop {
+            scene.clip.crop = Some(crop_to_index(c, scene.volume.dims()));
+        }
         let t = Instant::now();
         let (frame, stats) = renderer
             .render(&scene, &camera, &options)

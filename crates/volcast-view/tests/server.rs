@@ -141,7 +141,7 @@ async fn info_then_a_full_frame_equal_to_the_core_render() {
         .sum();
     assert_eq!(counts, 24 * 24 * 24, "every voxel is in the histogram");
     assert_eq!(info["default_preset"], "shepp-logan");
-    assert_eq!(info["features"]["iso"], false);
+    assert_eq!(info["features"]["iso"], true);
 
     // Non-interactive: the first request (no cost estimate yet) gets a preview, then the
     // full frame, which must equal the core's own render of the same view exactly.
@@ -402,4 +402,51 @@ async fn serves_only_its_page() {
         let r = http_get(addr, path).await;
         assert!(r.starts_with("HTTP/1.1 404"), "{path}: {r:.80}");
     }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn isosurface_and_crop_box_reach_the_core() {
+    let v = volume(24);
+    let (addr, _state, _stop) = start(ViewConfig::new(v.clone(), "builtin:shepp-logan:24")).await;
+    let mut ws = connect(addr).await;
+    next_text(&mut ws).await;
+    let mut m = render_msg(1, 32, 30.0);
+    m["mode"] = "iso".into();
+    m["iso_value"] = 40.0.into();
+    // The lower half of x: voxels 0..=11 of 24, i.e. the index range [-0.5, 11.5].
+    m["crop"] = serde_json::json!([[0.0, 0.5], [0.0, 1.0], [0.0, 1.0]]);
+    m["budget_ms"] = 10_000.0.into();
+    send(&mut ws, m).await;
+    let img = loop {
+        let (h, img) = next_frame(&mut ws).await;
+        if h.quality == Quality::Full {
+            break img;
+        }
+    };
+    let orbit = Orbit {
+        azimuth_deg: 30.0,
+        elevation_deg: 15.0,
+        zoom: 1.2,
+        ..Orbit::default()
+    };
+    let cam = Camera::orbit(&v, &orbit, 32, 32).unwrap();
+    let mut scene = Scene::new(v.clone(), presets::preset("shepp-logan").unwrap());
+    scene.lighting = Some(Lighting::default());
+    scene.mode = volcast::Mode::Isosurface { value: 40.0 };
+    scene.clip.crop = Some([[-0.5, 11.5], [-0.5, 23.5], [-0.5, 23.5]]);
+    let (frame, _) = Renderer::new()
+        .render(&scene, &cam, &RenderOptions::default())
+        .unwrap();
+    let want: Vec<u8> = frame
+        .to_rgba8(Some([0.0; 3]))
+        .chunks_exact(4)
+        .flat_map(|p| [p[0], p[1], p[2]])
+        .collect();
+    let got = decode_png(&img).2;
+    assert_eq!(got, want);
+    scene.clip.crop = None;
+    let (uncropped, _) = Renderer::new()
+        .render(&scene, &cam, &RenderOptions::default())
+        .unwrap();
+    assert_ne!(uncropped, frame, "the crop box changes the image");
 }
