@@ -3,7 +3,7 @@
 use anyhow::{anyhow, bail, Context, Result};
 use clap::Args;
 use volcast::camera::Orbit;
-use volcast::options::{Assignment, Emptiness, Pipeline, SimdChoice};
+use volcast::options::{Approximation, Assignment, Emptiness, Pipeline, Prop1Policy, SimdChoice};
 use volcast::{EngineKind, RenderOptions, VoxelType};
 use volcast_io::{LoadOptions, Loaded};
 
@@ -203,6 +203,13 @@ pub struct EngineArgs {
     /// SIMD path: auto, scalar, avx2, avx512.
     #[arg(long)]
     pub simd: Option<String>,
+    /// How the approximation finds a subtile's leaves: frustum (exact, default) or
+    /// corners (the paper's literal four corner rays; can miss leaves).
+    #[arg(long, value_name = "frustum|corners")]
+    pub approximation: Option<String>,
+    /// When Proposition 1 fails: auto (fall back only for corners), always, never.
+    #[arg(long, value_name = "auto|always|never")]
+    pub prop1: Option<String>,
     /// Emptiness test: opacity (from the transfer function) or raw:N (max value below N).
     #[arg(long, value_name = "opacity|raw:N")]
     pub emptiness: Option<String>,
@@ -290,6 +297,14 @@ impl EngineArgs {
                 "avx512" => SimdChoice::Avx512,
                 _ => bail!("--simd '{v}' must be auto, scalar, avx2 or avx512"),
             };
+        }
+        if let Some(v) = &self.approximation {
+            o.approximation = Approximation::parse(v)
+                .ok_or_else(|| anyhow!("--approximation '{v}' must be frustum or corners"))?;
+        }
+        if let Some(v) = &self.prop1 {
+            o.prop1 = Prop1Policy::parse(v)
+                .ok_or_else(|| anyhow!("--prop1 '{v}' must be auto, always or never"))?;
         }
         if let Some(v) = &self.emptiness {
             o.emptiness = if v == "opacity" {

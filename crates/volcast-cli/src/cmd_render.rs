@@ -7,6 +7,7 @@ use std::time::{Duration, Instant};
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
+use volcast::scene::{Clip, ClipPlane};
 use volcast::{Camera, Lighting, Mode, Renderer, Scene};
 
 use crate::args::{default_tf_for, parse_color, CameraArgs, EngineArgs, VolumeArgs, DEFAULT_INPUT};
@@ -35,9 +36,17 @@ pub struct SceneArgs {
     /// Gradient (Blinn–Phong) shading with a head light.
     #[arg(long)]
     pub shading: bool,
-    /// dvr (compositing) or mip (maximum intensity projection).
-    #[arg(long, default_value = "dvr")]
+    /// dvr (compositing), mip / minip (maximum / minimum intensity projection),
+    /// average (mean along the ray), or iso:VALUE (the surface where the data reaches VALUE).
+    #[arg(long, default_value = "dvr", allow_hyphen_values = true)]
     pub mode: String,
+    /// Crop box in voxel indices, X0:X1,Y0:Y1,Z0:Z1 (inclusive).
+    #[arg(long, value_name = "X0:X1,Y0:Y1,Z0:Z1")]
+    pub crop: Option<String>,
+    /// Clipping plane NX,NY,NZ[,S]: cuts away the side the normal (world axes) points to,
+    /// through the volume's centre moved S bounding radii along the normal (S in -1..1).
+    #[arg(long, value_name = "NX,NY,NZ[,S]", allow_hyphen_values = true)]
+    pub clip: Option<String>,
     /// Background: black, white, gray, #rrggbb, r,g,b or transparent.
     #[arg(long, default_value = "black")]
     pub background: String,
@@ -76,8 +85,12 @@ pub fn prepare(a: &SceneArgs) -> Result<Job> {
     let input = a.input.clone().unwrap_or_else(|| DEFAULT_INPUT.to_string());
     let (w, h) = a.camera.size()?;
     let orbit = a.camera.orbit()?;
-    let mode = Mode::parse(&a.mode)
-        .with_context(|| format!("--mode '{}' is unknown; use dvr or mip", a.mode))?;
+    let mode = Mode::parse(&a.mode).with_context(|| {
+        format!(
+            "--mode '{}' is unknown; use dvr, mip, minip, average or iso:VALUE",
+            a.mode
+        )
+    })?;
     if !(a.step.is_finite() && a.step >= volcast::scene::MIN_STEP_VOXELS && a.step <= 100.0) {
         bail!(
             "--step {} must be a number of voxels between 0.001 and 100",
@@ -102,12 +115,62 @@ pub fn prepare(a: &SceneArgs) -> Result<Job> {
     scene.mode = mode;
     scene.step_voxels = a.step;
     scene.lighting = a.shading.then(Lighting::default);
+    scene.clip = Clip {
+        crop: a.crop.as_deref().map(parse_crop).transpose()?,
+        plane: a
+            .clip
+            .as_deref()
+            .map(|c| parse_clip(c, &scene.volume))
+            .transpose()?,
+    };
     Ok(Job {
         scene,
         camera,
         orbit,
         options,
         background,
+    })
+}
+
+fn parse_crop(s: &str) -> Result<[[f64; 2]; 3]> {
+    let bad = || anyhow::anyhow!("--crop '{s}' must look like 0:127,20:200,0:99");
+    let parts: Vec<&str> = s.split(',').collect();
+    if parts.len() != 3 {
+        return Err(bad());
+    }
+    let mut out = [[0.0; 2]; 3];
+    for (axis, p) in parts.iter().enumerate() {
+        let (a, b) = p.split_once(':').ok_or_else(bad)?;
+        let (a, b) = (
+            a.trim().parse::<f64>().map_err(|_| bad())?,
+            b.trim().parse::<f64>().map_err(|_| bad())?,
+        );
+        if !(a.is_finite() && b.is_finite() && a <= b) {
+            bail!("--crop '{s}': each range needs finite numbers with lo <= hi");
+        }
+        out[axis] = [a, b];
+    }
+    Ok(out)
+}
+
+fn parse_clip(s: &str, volume: &volcast::Volume) -> Result<ClipPlane> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|x| x.trim().parse::<f64>())
+        .collect::<std::result::Result<_, _>>()
+        .map_err(|_| anyhow::anyhow!("--clip '{s}' must be NX,NY,NZ or NX,NY,NZ,S"))?;
+    if !(v.len() == 3 || v.len() == 4) || v.iter().any(|x| !x.is_finite()) {
+        bail!("--clip '{s}' must be three or four finite numbers NX,NY,NZ[,S]");
+    }
+    let n = volcast::math::Vec3::new(v[0], v[1], v[2]);
+    if n.length() < 1e-12 {
+        bail!("--clip '{s}': the normal must not be zero");
+    }
+    let shift = v.get(3).copied().unwrap_or(0.0) * volume.bounding_radius();
+    let point = volume.world_center() + n.normalized() * shift;
+    Ok(ClipPlane {
+        point: point.to_array(),
+        normal: n.to_array(),
     })
 }
 

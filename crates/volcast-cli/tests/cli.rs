@@ -151,12 +151,63 @@ fn bad_input_is_refused_with_exit_code_2() {
         "--window '40' must be CENTER,WIDTH",
     );
     fails_cleanly(&["render", "--window", "40,-5"], "width positive");
+    fails_cleanly(&["render", "--mode", "iso:abc"], "--mode 'iso:abc'");
+    fails_cleanly(&["render", "--crop", "1:2,3"], "--crop '1:2,3'");
+    fails_cleanly(&["render", "--crop", "5:1,0:9,0:9"], "lo <= hi");
+    fails_cleanly(&["render", "--clip", "0,0,0"], "normal must not be zero");
+    fails_cleanly(
+        &["render", "--approximation", "maybe"],
+        "--approximation 'maybe'",
+    );
     fails_cleanly(&["info", "missing.nii"], "missing.nii: no such file");
     // An output folder that does not exist: the error names the file, nothing is left.
     fails_cleanly(
         &["render", "--size", "8x8", "-o", "no/such/dir/x.png"],
         "x.png",
     );
+}
+
+#[test]
+fn modes_crop_and_clip_change_the_picture() {
+    let dir = tempfile::tempdir().unwrap();
+    let base = [
+        "render",
+        "builtin:shepp-logan:32",
+        "--size",
+        "32x32",
+        "--tf",
+        "grayscale",
+    ];
+    let run = |extra: &[&str], out: &str| {
+        let mut a = base.to_vec();
+        a.extend_from_slice(extra);
+        a.extend(["-o", out]);
+        let o = volcast(&a, dir.path());
+        assert!(
+            o.status.success(),
+            "{extra:?}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        png_pixels(&dir.path().join(out))
+    };
+    let mip = run(&["--mode", "mip"], "mip.png");
+    let avg = run(&["--mode", "average"], "avg.png");
+    let iso = run(&["--mode", "iso:200"], "iso.png");
+    let cropped = run(&["--mode", "mip", "--crop", "0:31,0:31,0:10"], "crop.png");
+    let clipped = run(&["--mode", "mip", "--clip", "0,0,1,-0.2"], "clip.png");
+    assert_ne!(mip, avg);
+    assert_ne!(mip, iso);
+    assert_ne!(mip, cropped);
+    assert_ne!(mip, clipped);
+    // The top rows show the top of the head in the full MIP but nothing once the top is
+    // cut away.
+    let top_row = |px: &[u8]| {
+        px[4 * 32 * 10..4 * 32 * 11]
+            .chunks_exact(4)
+            .map(|p| p[0] as u32)
+            .sum::<u32>()
+    };
+    assert!(top_row(&mip) > 0 && top_row(&cropped) == 0 && top_row(&clipped) == 0);
 }
 
 #[test]

@@ -158,7 +158,9 @@ impl Default for RenderOptions {
             hash_bits: 10,
             hash_seed: 0x5eed,
             leaf_size: 8,
-            bricked: true,
+            // Measured: bricks are not faster than the linear layout on this CPU and
+            // cost 10 % more memory (docs/kernel.md), so the paper's layout is opt-in.
+            bricked: false,
             brick_size: 32,
             prefetch: true,
             assignment: Assignment::StaticZOrder,
