@@ -103,7 +103,9 @@ impl Camera {
         }
         let f = target - eye;
         if f.length() < 1e-12 {
-            return Err(VolcastError::InvalidCamera("eye and target coincide".into()));
+            return Err(VolcastError::InvalidCamera(
+                "eye and target coincide".into(),
+            ));
         }
         let forward = f.normalized();
         let r = forward.cross(up);
@@ -170,7 +172,11 @@ impl Camera {
         } else {
             let half = (fov_y_deg.clamp(1e-3, 178.0) * 0.5).to_radians();
             let d = radius / half.sin() / zoom;
-            (d, Projection::Perspective { fov_y_deg }, 2.0 * d * half.tan())
+            (
+                d,
+                Projection::Perspective { fov_y_deg },
+                2.0 * d * half.tan(),
+            )
         };
         let right = out.cross(up) * -1.0;
         let target = center + right * (pan[0] * view_height) + up * (pan[1] * view_height);

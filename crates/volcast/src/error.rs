@@ -14,6 +14,8 @@ pub enum VolcastError {
     InvalidOption(String),
     #[error("unknown preset '{0}' (see `volcast tf list`)")]
     UnknownPreset(String),
-    #[error("unknown built-in volume '{0}' (try builtin:shepp-logan or builtin:marschner-lobb:128)")]
+    #[error(
+        "unknown built-in volume '{0}' (try builtin:shepp-logan or builtin:marschner-lobb:128)"
+    )]
     UnknownBuiltin(String),
 }

@@ -109,7 +109,12 @@ mod tests {
             let got = trilinear(&data, dims, Vec3::new(p.0, p.1, p.2));
             assert!((got - f(p.0, p.1, p.2)).abs() < 1e-9, "{p:?}");
         }
-        let g = gradient(&data, dims, Vec3::new(2.5, 2.0, 1.5), Vec3::new(1.0, 2.0, 0.5));
+        let g = gradient(
+            &data,
+            dims,
+            Vec3::new(2.5, 2.0, 1.5),
+            Vec3::new(1.0, 2.0, 0.5),
+        );
         assert!((g.x - 2.0).abs() < 1e-9 && (g.y + 1.5).abs() < 1e-9 && (g.z - 1.0).abs() < 1e-9);
     }
 

@@ -95,9 +95,15 @@ mod tests {
     fn identical_images_and_a_known_error() {
         let a = vec![100u8; 16 * 16 * 4];
         let c = compare_rgba8(&a, &a, 16, 16);
-        assert!(c.psnr_db.is_infinite() && (c.ssim - 1.0).abs() < 1e-12 && c.max_channel_error == 0);
+        assert!(
+            c.psnr_db.is_infinite() && (c.ssim - 1.0).abs() < 1e-12 && c.max_channel_error == 0
+        );
         // Every R, G, B off by 5: MSE 25 → PSNR = 10 log10(65025 / 25) ≈ 34.15 dB.
-        let b: Vec<u8> = a.iter().enumerate().map(|(i, &v)| if i % 4 == 3 { v } else { v + 5 }).collect();
+        let b: Vec<u8> = a
+            .iter()
+            .enumerate()
+            .map(|(i, &v)| if i % 4 == 3 { v } else { v + 5 })
+            .collect();
         let c = compare_rgba8(&a, &b, 16, 16);
         assert!((c.psnr_db - 10.0 * (65025.0f64 / 25.0).log10()).abs() < 1e-9);
         assert_eq!(c.max_channel_error, 5);

@@ -19,16 +19,66 @@ struct Ellipsoid {
 /// The "modified" (higher contrast) 3-D Shepp–Logan table of Toft / Kak & Slaney,
 /// with the rotation about z only.
 const SHEPP_LOGAN: [Ellipsoid; 10] = [
-    Ellipsoid { density: 1.0, center: [0.0, 0.0, 0.0], axes: [0.69, 0.92, 0.81], phi_deg: 0.0 },
-    Ellipsoid { density: -0.8, center: [0.0, -0.0184, 0.0], axes: [0.6624, 0.874, 0.78], phi_deg: 0.0 },
-    Ellipsoid { density: -0.2, center: [0.22, 0.0, 0.0], axes: [0.11, 0.31, 0.22], phi_deg: -18.0 },
-    Ellipsoid { density: -0.2, center: [-0.22, 0.0, 0.0], axes: [0.16, 0.41, 0.28], phi_deg: 18.0 },
-    Ellipsoid { density: 0.1, center: [0.0, 0.35, -0.15], axes: [0.21, 0.25, 0.41], phi_deg: 0.0 },
-    Ellipsoid { density: 0.1, center: [0.0, 0.1, 0.25], axes: [0.046, 0.046, 0.05], phi_deg: 0.0 },
-    Ellipsoid { density: 0.1, center: [0.0, -0.1, 0.25], axes: [0.046, 0.046, 0.05], phi_deg: 0.0 },
-    Ellipsoid { density: 0.1, center: [-0.08, -0.605, 0.0], axes: [0.046, 0.023, 0.05], phi_deg: 0.0 },
-    Ellipsoid { density: 0.1, center: [0.0, -0.606, 0.0], axes: [0.023, 0.023, 0.02], phi_deg: 0.0 },
-    Ellipsoid { density: 0.1, center: [0.06, -0.605, 0.0], axes: [0.023, 0.046, 0.02], phi_deg: 0.0 },
+    Ellipsoid {
+        density: 1.0,
+        center: [0.0, 0.0, 0.0],
+        axes: [0.69, 0.92, 0.81],
+        phi_deg: 0.0,
+    },
+    Ellipsoid {
+        density: -0.8,
+        center: [0.0, -0.0184, 0.0],
+        axes: [0.6624, 0.874, 0.78],
+        phi_deg: 0.0,
+    },
+    Ellipsoid {
+        density: -0.2,
+        center: [0.22, 0.0, 0.0],
+        axes: [0.11, 0.31, 0.22],
+        phi_deg: -18.0,
+    },
+    Ellipsoid {
+        density: -0.2,
+        center: [-0.22, 0.0, 0.0],
+        axes: [0.16, 0.41, 0.28],
+        phi_deg: 18.0,
+    },
+    Ellipsoid {
+        density: 0.1,
+        center: [0.0, 0.35, -0.15],
+        axes: [0.21, 0.25, 0.41],
+        phi_deg: 0.0,
+    },
+    Ellipsoid {
+        density: 0.1,
+        center: [0.0, 0.1, 0.25],
+        axes: [0.046, 0.046, 0.05],
+        phi_deg: 0.0,
+    },
+    Ellipsoid {
+        density: 0.1,
+        center: [0.0, -0.1, 0.25],
+        axes: [0.046, 0.046, 0.05],
+        phi_deg: 0.0,
+    },
+    Ellipsoid {
+        density: 0.1,
+        center: [-0.08, -0.605, 0.0],
+        axes: [0.046, 0.023, 0.05],
+        phi_deg: 0.0,
+    },
+    Ellipsoid {
+        density: 0.1,
+        center: [0.0, -0.606, 0.0],
+        axes: [0.023, 0.023, 0.02],
+        phi_deg: 0.0,
+    },
+    Ellipsoid {
+        density: 0.1,
+        center: [0.06, -0.605, 0.0],
+        axes: [0.023, 0.046, 0.02],
+        phi_deg: 0.0,
+    },
 ];
 
 /// Coordinate in [-1, 1] of voxel centre `i` of `n`.
@@ -87,7 +137,8 @@ pub fn marschner_lobb(n: usize) -> Volume {
                 let (x, y, z) = (unit_coord(i, n), unit_coord(j, n), unit_coord(k, n));
                 let r = (x * x + y * y).sqrt();
                 let rho_r = (2.0 * PI * fm * (PI * r / 2.0).cos()).cos();
-                let v = (1.0 - (PI * z / 2.0).sin() + alpha * (1.0 + rho_r)) / (2.0 * (1.0 + alpha));
+                let v =
+                    (1.0 - (PI * z / 2.0).sin() + alpha * (1.0 + rho_r)) / (2.0 * (1.0 + alpha));
                 data.push(v as f32);
             }
         }

@@ -214,10 +214,9 @@ mod tests {
 
     #[test]
     fn json_round_trips_and_rejects_nonsense() {
-        let tf = TransferFunction::from_json(
-            r#"{"name":"x","points":[[0,0,0,0,0],[255,1,1,1,0.5]]}"#,
-        )
-        .unwrap();
+        let tf =
+            TransferFunction::from_json(r#"{"name":"x","points":[[0,0,0,0,0],[255,1,1,1,0.5]]}"#)
+                .unwrap();
         assert_eq!(TransferFunction::from_json(&tf.to_json()).unwrap(), tf);
         assert!(TransferFunction::from_json(r#"{"points":[]}"#).is_err());
         assert!(TransferFunction::from_json(r#"{"points":[[0,2,0,0,0]]}"#).is_err());

@@ -78,8 +78,18 @@ fn homogeneous_sphere_matches_beer_lambert_across_views() {
     let alpha = 0.03; // per unit step
     let step: f64 = 0.1; // voxels: fine enough for the continuous limit within tolerance
     for (spacing, views) in [
-        ([1.0f64, 1.0, 1.0], [(0.0, 0.0, false), (37.0, 21.0, true), (200.0, -60.0, false)]),
-        ([0.8, 1.2, 1.5], [(15.0, 10.0, true), (110.0, 45.0, false), (300.0, -20.0, true)]),
+        (
+            [1.0f64, 1.0, 1.0],
+            [(0.0, 0.0, false), (37.0, 21.0, true), (200.0, -60.0, false)],
+        ),
+        (
+            [0.8, 1.2, 1.5],
+            [
+                (15.0, 10.0, true),
+                (110.0, 45.0, false),
+                (300.0, -20.0, true),
+            ],
+        ),
     ] {
         let n = 40;
         let r = 14.0 * spacing[0].min(spacing[1]).min(spacing[2]) * 1.2;
@@ -120,7 +130,10 @@ fn homogeneous_sphere_matches_beer_lambert_across_views() {
                         );
                         checked += 1;
                     } else if off > 1.05 * r {
-                        assert!(got < 1e-6, "pixel ({px},{py}) outside the ball has opacity {got}");
+                        assert!(
+                            got < 1e-6,
+                            "pixel ({px},{py}) outside the ball has opacity {got}"
+                        );
                     }
                 }
             }
@@ -147,7 +160,10 @@ fn constant_box_gives_the_discrete_product_exactly() {
         let mut scene = Scene::new(volume.clone(), step_tf(100.0, alpha, 255.0));
         scene.step_voxels = step;
         // Azimuth 0 looks along +y: chord ny·sy. Elevation 90 looks down −z: chord nz·sz.
-        for (el, extent) in [(0.0, ny as f64 * spacing[1]), (90.0, nz as f64 * spacing[2])] {
+        for (el, extent) in [
+            (0.0, ny as f64 * spacing[1]),
+            (90.0, nz as f64 * spacing[2]),
+        ] {
             let orbit = Orbit {
                 elevation_deg: el,
                 orthographic: true,
@@ -160,7 +176,10 @@ fn constant_box_gives_the_discrete_product_exactly() {
             let a1 = 1.0 - (1.0f64 - alpha).powf(step);
             let want = 1.0 - (1.0 - a1).powf(n_samples);
             let got = frame.get(4, 4)[3] as f64;
-            assert!((got - want).abs() < 1e-5, "step {step} el {el}: {got} vs {want}");
+            assert!(
+                (got - want).abs() < 1e-5,
+                "step {step} el {el}: {got} vs {want}"
+            );
             // And in the limit of small steps, Beer–Lambert over the same chord.
             let continuous = 1.0 - (1.0 - alpha).powf(extent);
             assert!((got - continuous).abs() < 0.02 * step + 1e-5);
