@@ -8,8 +8,12 @@ if [ ! -x /usr/bin/chromium ] || [ ! -d web/node_modules/playwright-core ]; then
   exit 1
 fi
 export CARGO_TARGET_DIR=${CARGO_TARGET_DIR:-$ROOT/target}
-echo "-- viewer: cargo build -p volcast-cli --release"
-cargo build -p volcast-cli --release
-export VOLCAST_BIN="$CARGO_TARGET_DIR/release/volcast"
+# The test profile (optimised, see the root Cargo.toml) is what `cargo test --workspace`
+# just built, so this is usually a no-op; it writes target/debug/volcast.
+if [ -z "${VOLCAST_BIN:-}" ]; then
+  echo "-- viewer: cargo build --profile test -p volcast-cli"
+  cargo build --profile test -p volcast-cli
+  export VOLCAST_BIN="$CARGO_TARGET_DIR/debug/volcast"
+fi
 echo "-- viewer: node --test web/e2e/"
 (cd web && node --test e2e/)
