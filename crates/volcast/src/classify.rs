@@ -62,6 +62,20 @@ impl ClassificationTable {
         lerp_entries(&self.entries, self.position(value))
     }
 
+    /// The premultiplied pixel of a single classified value, as the projection modes
+    /// (MIP, MinIP, average) show it: the uncorrected table, no step. `None` — a ray with
+    /// no samples — is transparent.
+    pub fn projected_pixel(&self, value: Option<f64>) -> [f32; 4] {
+        let Some(v) = value else { return [0.0; 4] };
+        let c = self.base.lookup(v);
+        [
+            (c[0] * c[3]) as f32,
+            (c[1] * c[3]) as f32,
+            (c[2] * c[3]) as f32,
+            c[3] as f32,
+        ]
+    }
+
     /// Scale that maps a value to a table position: `(value - lo) * scale`.
     pub fn scale(&self) -> f64 {
         (LUT_SIZE - 1) as f64 / (self.hi - self.lo)

@@ -60,17 +60,6 @@ fn pixel<T: Voxel>(
     let inv = Vec3::new(1.0 / spacing.x, 1.0 / spacing.y, 1.0 / spacing.z);
     let samples = clipped_samples(volume, &scene.clip, &ray, &span, dt);
     let value_at = |i: usize| trilinear(data, dims, index_point(&ray, span.t(i, dt), inv));
-    // A single classified value, as MIP, MinIP and average show it.
-    let classified = |v: Option<f64>| -> [f32; 4] {
-        let Some(v) = v else { return [0.0; 4] };
-        let c = table.base.lookup(v);
-        [
-            (c[0] * c[3]) as f32,
-            (c[1] * c[3]) as f32,
-            (c[2] * c[3]) as f32,
-            c[3] as f32,
-        ]
-    };
     match scene.mode {
         Mode::Dvr => {
             let mut acc = Accumulator::default();
@@ -90,12 +79,12 @@ fn pixel<T: Voxel>(
             }
             acc.to_rgba()
         }
-        Mode::Mip => classified(samples.map(value_at).reduce(f64::max)),
-        Mode::MinIp => classified(samples.map(value_at).reduce(f64::min)),
+        Mode::Mip => table.projected_pixel(samples.map(value_at).reduce(f64::max)),
+        Mode::MinIp => table.projected_pixel(samples.map(value_at).reduce(f64::min)),
         Mode::Average => {
             let n = samples.len();
             let sum: f64 = samples.map(value_at).sum();
-            classified((n > 0).then(|| sum / n as f64))
+            table.projected_pixel((n > 0).then(|| sum / n as f64))
         }
         Mode::Isosurface { value: iso } => {
             let first = samples.clone().find(|&i| value_at(i) >= iso);

@@ -504,17 +504,8 @@ impl<'a> KernelContext<'a> {
         let rgba = match self.scene.mode {
             Mode::Dvr => [raw.rgb[0], raw.rgb[1], raw.rgb[2], 1.0 - raw.transmittance],
             Mode::Mip | Mode::MinIp | Mode::Average | Mode::Isosurface { .. } => {
-                if raw.max == f32::NEG_INFINITY {
-                    [0.0; 4]
-                } else {
-                    let c = self.table.base.lookup(raw.max as f64);
-                    [
-                        (c[0] * c[3]) as f32,
-                        (c[1] * c[3]) as f32,
-                        (c[2] * c[3]) as f32,
-                        c[3] as f32,
-                    ]
-                }
+                let max = (raw.max != f32::NEG_INFINITY).then_some(raw.max as f64);
+                self.table.projected_pixel(max)
             }
         };
         RayResult {

@@ -52,16 +52,6 @@ fn run<T: Voxel>(
     let samples = ranges
         .iter()
         .flat_map(|r| r.start..r.end.min(span.count as u32));
-    let classified = |v: Option<f64>| -> [f32; 4] {
-        let Some(v) = v else { return [0.0; 4] };
-        let c = table.base.lookup(v);
-        [
-            (c[0] * c[3]) as f32,
-            (c[1] * c[3]) as f32,
-            (c[2] * c[3]) as f32,
-            c[3] as f32,
-        ]
-    };
     out.rgba = match scene.mode {
         Mode::MinIp => {
             let mut best: Option<f64> = None;
@@ -70,7 +60,7 @@ fn run<T: Voxel>(
                 let v = at(span.t(i as usize, dt));
                 best = Some(best.map_or(v, |b| b.min(v)));
             }
-            classified(best)
+            table.projected_pixel(best)
         }
         Mode::Average => {
             let (mut sum, mut n) = (0.0, 0u32);
@@ -79,7 +69,7 @@ fn run<T: Voxel>(
                 n += 1;
             }
             out.samples_evaluated = n;
-            classified((n > 0).then(|| sum / n as f64))
+            table.projected_pixel((n > 0).then(|| sum / n as f64))
         }
         Mode::Isosurface { value: iso } => {
             let mut hit = None;
