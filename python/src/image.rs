@@ -28,23 +28,8 @@ pub fn parse_background(obj: Option<&Bound<'_, PyAny>>) -> PyResult<Option<[f32;
         return Ok(None);
     }
     if let Ok(s) = obj.extract::<String>() {
-        let named = match s.to_ascii_lowercase().as_str() {
-            "transparent" | "none" => return Ok(None),
-            "black" => Some([0.0, 0.0, 0.0]),
-            "white" => Some([1.0, 1.0, 1.0]),
-            "gray" | "grey" => Some([0.5, 0.5, 0.5]),
-            _ => None,
-        };
-        if let Some(c) = named {
-            return Ok(Some(c));
-        }
-        if let Some(hex) = s.strip_prefix('#') {
-            if hex.len() == 6 {
-                if let Ok(v) = u32::from_str_radix(hex, 16) {
-                    let c = |shift: u32| ((v >> shift) & 0xff) as f32 / 255.0;
-                    return Ok(Some([c(16), c(8), c(0)]));
-                }
-            }
+        if let Some(c) = volcast::frame::parse_color_name(&s) {
+            return Ok(c);
         }
         return Err(errors::value(format!(
             "background '{s}' must be black, white, gray, transparent, #rrggbb or (r, g, b) in 0..1"

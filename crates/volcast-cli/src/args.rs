@@ -325,23 +325,8 @@ impl EngineArgs {
 
 /// Parses a colour: a name, `#rrggbb`, `r,g,b` in 0–1, or `transparent` (→ `None`).
 pub fn parse_color(s: &str) -> Result<Option<[f32; 3]>> {
-    let named = match s.to_ascii_lowercase().as_str() {
-        "transparent" | "none" => return Ok(None),
-        "black" => Some([0.0, 0.0, 0.0]),
-        "white" => Some([1.0, 1.0, 1.0]),
-        "gray" | "grey" => Some([0.5, 0.5, 0.5]),
-        _ => None,
-    };
-    if let Some(c) = named {
-        return Ok(Some(c));
-    }
-    if let Some(hex) = s.strip_prefix('#') {
-        if hex.len() == 6 {
-            if let Ok(v) = u32::from_str_radix(hex, 16) {
-                let c = |shift: u32| ((v >> shift) & 0xff) as f32 / 255.0;
-                return Ok(Some([c(16), c(8), c(0)]));
-            }
-        }
+    if let Some(c) = volcast::frame::parse_color_name(s) {
+        return Ok(c);
     }
     if let Ok(t) = parse_triple::<f32>("--background", s) {
         if t.iter().all(|v| (0.0..=1.0).contains(v)) {

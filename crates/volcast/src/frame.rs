@@ -1,5 +1,22 @@
 //! A rendered image: premultiplied RGBA in f32, row 0 at the top.
 
+/// A background colour by name or `#rrggbb`: `Some(None)` for `transparent` / `none`,
+/// `Some(Some(rgb))` for black, white, gray/grey or a hex colour, `None` when the text is
+/// neither (callers then try their own forms, such as an `r,g,b` triple).
+pub fn parse_color_name(s: &str) -> Option<Option<[f32; 3]>> {
+    match s.to_ascii_lowercase().as_str() {
+        "transparent" | "none" => return Some(None),
+        "black" => return Some(Some([0.0, 0.0, 0.0])),
+        "white" => return Some(Some([1.0, 1.0, 1.0])),
+        "gray" | "grey" => return Some(Some([0.5, 0.5, 0.5])),
+        _ => {}
+    }
+    let hex = s.strip_prefix('#').filter(|h| h.len() == 6)?;
+    let v = u32::from_str_radix(hex, 16).ok()?;
+    let c = |shift: u32| ((v >> shift) & 0xff) as f32 / 255.0;
+    Some(Some([c(16), c(8), c(0)]))
+}
+
 #[derive(Debug, Clone, PartialEq)]
 pub struct Frame {
     width: u32,
@@ -83,6 +100,18 @@ impl Frame {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn colour_names_and_hex() {
+        assert_eq!(parse_color_name("Transparent"), Some(None));
+        assert_eq!(parse_color_name("white"), Some(Some([1.0; 3])));
+        assert_eq!(
+            parse_color_name("#ff0080"),
+            Some(Some([1.0, 0.0, 128.0 / 255.0]))
+        );
+        assert_eq!(parse_color_name("#ff00"), None);
+        assert_eq!(parse_color_name("0,0,1"), None);
+    }
 
     #[test]
     fn composites_over_background() {
