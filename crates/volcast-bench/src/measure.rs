@@ -132,10 +132,11 @@ pub fn describe(o: &RenderOptions) -> String {
         _ => String::new(),
     };
     format!(
-        "{} k={} refine={} {} prefetch={} {} tile={} leaf={}{}",
+        "{} k={} refine={} blocks={} {} prefetch={} {} tile={} leaf={}{}",
         o.engine.name(),
         o.k,
         o.refine,
+        o.block_mask,
         if o.bricked {
             format!("bricked({})", o.brick_size)
         } else {

@@ -96,6 +96,8 @@ pub fn paper_variants(pipeline: Option<Pipeline>, threads: Option<usize>) -> Vec
         refine: true,
         prefetch: true,
         bricked: true,
+        // The paper's techniques only; volcast's own block mask is the `default` variant.
+        block_mask: false,
         ..RenderOptions::default()
     };
     let base = match pipeline {
@@ -149,6 +151,14 @@ pub fn paper_variants(pipeline: Option<Pipeline>, threads: Option<usize>) -> Vec
             "approx",
             "streaming, k=8 without refining (Fig. 9 'approximation')",
             with(&|o| o.refine = false),
+        ),
+        Variant::new(
+            "default",
+            "volcast's defaults: streaming, k=8, 4³ block mask, no refining, linear layout",
+            RenderOptions {
+                threads,
+                ..engine_options(EngineKind::Streaming)
+            },
         ),
         Variant::new(
             "conventional",
@@ -812,8 +822,8 @@ pub fn markdown(r: &PaperReport) -> String {
         s,
         "## Figure 11 analogue: streaming vs conventional vs reference (ms/frame)\n"
     );
-    let _ = writeln!(s, "| dataset | streaming | conventional | reference | conventional ÷ streaming | reference ÷ streaming | CPU ms: streaming / conventional / reference |");
-    let _ = writeln!(s, "|---|---|---|---|---|---|---|");
+    let _ = writeln!(s, "| dataset | streaming | volcast default | conventional | reference | default ÷ streaming | conventional ÷ streaming | reference ÷ streaming | CPU ms: streaming / conventional / reference |");
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|");
     for d in &r.datasets {
         let get = |k: &str| d.variant(k).filter(|v| v.available);
         let ratio = |k: &str| {
@@ -824,11 +834,16 @@ pub fn markdown(r: &PaperReport) -> String {
         };
         let _ = writeln!(
             s,
-            "| {} | {} | {} | {} | {} | {} | {} / {} / {} |",
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} / {} / {} |",
             d.name,
             cell(d, "streaming"),
+            cell(d, "default"),
             cell(d, "conventional"),
             cell(d, "reference"),
+            get("default")
+                .and_then(|v| v.ratio_to_streaming)
+                .map(|x| format!("{x:.2}×"))
+                .unwrap_or_else(|| "n/a".into()),
             ratio("conventional"),
             ratio("reference"),
             fmt_ms(get("streaming").and_then(|v| v.median_cpu_ms)),
@@ -984,6 +999,7 @@ pub fn write_charts(r: &PaperReport, dir: &Path) -> Result<Vec<String>> {
     files.push("fig10.png".to_string());
     let f11: Vec<Series> = [
         ("streaming", "streaming"),
+        ("default", "volcast default"),
         ("conventional", "conventional"),
         ("reference", "reference"),
     ]

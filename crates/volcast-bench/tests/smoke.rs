@@ -55,6 +55,7 @@ fn quick_paper_protocol_writes_its_report() {
         "no-et",
         "k1",
         "approx",
+        "default",
         "conventional",
         "reference",
     ] {

@@ -173,6 +173,9 @@ pub struct EngineArgs {
     /// Refining by the leaf hash table: on or off.
     #[arg(long, value_name = "on|off")]
     pub refine: Option<String>,
+    /// Block mask (skip empty 4³ blocks inside occupied leaves, AVX-512): on or off.
+    #[arg(long, value_name = "on|off")]
+    pub block_mask: Option<String>,
     /// Size of the refining table as a power of two.
     #[arg(long)]
     pub hash_bits: Option<u32>,
@@ -249,6 +252,9 @@ impl EngineArgs {
         }
         if let Some(v) = &self.refine {
             o.refine = on_off("--refine", v)?;
+        }
+        if let Some(v) = &self.block_mask {
+            o.block_mask = on_off("--block-mask", v)?;
         }
         if let Some(v) = self.hash_bits {
             o.hash_bits = v;

@@ -276,6 +276,7 @@ fn print_stats(s: &volcast::Stats) {
     println!("segments          {}", s.segments);
     println!("samples evaluated {}", s.samples_evaluated);
     println!("skipped by hash   {}", s.samples_skipped_by_hash);
+    println!("skipped by blocks {}", s.samples_skipped_by_blocks);
     println!("ended early       {}", s.rays_terminated_early);
     println!(
         "load balance      {:.1} % stddev",

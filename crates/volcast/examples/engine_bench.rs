@@ -182,6 +182,68 @@ fn configs(threads: usize) -> Vec<(&'static str, RenderOptions)> {
             }),
         ),
         (
+            "stream-noblocks",
+            s(RenderOptions {
+                block_mask: false,
+                ..base.clone()
+            }),
+        ),
+        (
+            "stream-nopf",
+            s(RenderOptions {
+                prefetch: false,
+                ..base.clone()
+            }),
+        ),
+        (
+            "stream-norefine-nopf",
+            s(RenderOptions {
+                refine: false,
+                prefetch: false,
+                ..base.clone()
+            }),
+        ),
+        (
+            "stream-norefine-leaf16",
+            s(RenderOptions {
+                refine: false,
+                leaf_size: 16,
+                ..base.clone()
+            }),
+        ),
+        (
+            "stream-norefine-leaf32",
+            s(RenderOptions {
+                refine: false,
+                leaf_size: 32,
+                ..base.clone()
+            }),
+        ),
+        (
+            "stream-norefine-k4",
+            s(RenderOptions {
+                refine: false,
+                k: 4,
+                ..base.clone()
+            }),
+        ),
+        (
+            "stream-norefine-k16",
+            s(RenderOptions {
+                refine: false,
+                k: 16,
+                ..base.clone()
+            }),
+        ),
+        (
+            "stream-norefine-bricked",
+            s(RenderOptions {
+                refine: false,
+                bricked: true,
+                ..base.clone()
+            }),
+        ),
+        (
             "stream-noet",
             s(RenderOptions {
                 early_termination: None,
@@ -242,6 +304,25 @@ fn main() {
             v = enlarge(&v, 256);
         }
         sets.push((tf, Arc::new(v)));
+    }
+    if let Ok(pair) = std::env::var("AB") {
+        let all = configs(threads);
+        let pick = |n: &str| {
+            all.iter()
+                .find(|(m, _)| *m == n)
+                .unwrap_or_else(|| panic!("no config {n}"))
+                .1
+                .clone()
+        };
+        let names: Vec<&str> = pair.split(',').collect();
+        assert_eq!(names.len(), 2, "AB=configA,configB");
+        ab(
+            &sets,
+            views,
+            [names[0], names[1]],
+            [pick(names[0]), pick(names[1])],
+        );
+        return;
     }
     let cfgs: Vec<_> = configs(threads)
         .into_iter()
@@ -321,5 +402,64 @@ fn main() {
         let mean = meds.iter().sum::<f64>() / meds.len().max(1) as f64;
         println!("{mean:>12.1}");
         rows.push((name, mean));
+    }
+}
+
+/// Two configurations side by side: every view rendered with A then B, three repeats,
+/// each configuration with its own `Renderer`; medians and the median per-view ratio.
+fn ab(sets: &[(&str, Arc<Volume>)], views: usize, names: [&str; 2], opts: [RenderOptions; 2]) {
+    println!(
+        "# {} vs {}: {views} views x 3 repeats, 256x256, interleaved; median ms and median per-view ratio A/B",
+        names[0], names[1]
+    );
+    for (tf, v) in sets {
+        let scene = Scene::new(v.clone(), preset(tf).unwrap());
+        let mut renderers = [Renderer::new(), Renderer::new()];
+        let warm = Camera::orbit(v, &Orbit::default(), 256, 256).unwrap();
+        for i in 0..2 {
+            renderers[i].render(&scene, &warm, &opts[i]).unwrap();
+        }
+        let mut times = [Vec::new(), Vec::new()];
+        let mut ratios = Vec::new();
+        let mut evaluated = [0u64; 2];
+        let mut seed = 0x5eedu64;
+        for _ in 0..views {
+            let mut r = || {
+                seed = seed.wrapping_add(0x9E37_79B9_7F4A_7C15);
+                let mut z = seed;
+                z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+                z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+                ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+            };
+            let orbit = Orbit {
+                azimuth_deg: 360.0 * r(),
+                elevation_deg: 160.0 * r() - 80.0,
+                ..Orbit::default()
+            };
+            let cam = Camera::orbit(v, &orbit, 256, 256).unwrap();
+            let mut per = [Vec::new(), Vec::new()];
+            for _ in 0..3 {
+                for i in 0..2 {
+                    let t = Instant::now();
+                    let (_, st) = renderers[i].render(&scene, &cam, &opts[i]).unwrap();
+                    per[i].push(t.elapsed().as_secs_f64() * 1e3);
+                    evaluated[i] += st.samples_evaluated;
+                }
+            }
+            let m = per.map(|mut p| median(&mut p));
+            ratios.push(m[0] / m[1]);
+            times[0].push(m[0]);
+            times[1].push(m[1]);
+        }
+        let [mut a, mut b] = times;
+        let per_frame = |e: u64| e as f64 / (3 * views) as f64 / 1e6;
+        println!(
+            "{tf:<10} A {:6.2} ms ({:.2} M samples)   B {:6.2} ms ({:.2} M samples)   A/B {:.3}",
+            median(&mut a),
+            per_frame(evaluated[0]),
+            median(&mut b),
+            per_frame(evaluated[1]),
+            median(&mut ratios)
+        );
     }
 }

@@ -144,6 +144,9 @@ pub struct RenderOptions {
     pub approximation: Approximation,
     /// When the paper's Proposition 1 (checked every frame) lowers k.
     pub prop1: Prop1Policy,
+    /// Drop samples in empty 4³ blocks inside occupied leaves before fetching their
+    /// voxels (kernel/blocks.rs; AVX-512 path, DVR and MIP).
+    pub block_mask: bool,
 }
 
 impl Default for RenderOptions {
@@ -154,7 +157,9 @@ impl Default for RenderOptions {
             early_termination: Some(0.99),
             tile_size: 16,
             k: 8,
-            refine: true,
+            // Measured: with the block mask the refining hash skips nothing more and
+            // costs 11–18 % of the frame (docs/performance.md), so it is opt-in.
+            refine: false,
             hash_bits: 10,
             hash_seed: 0x5eed,
             leaf_size: 8,
@@ -170,6 +175,7 @@ impl Default for RenderOptions {
             emptiness: Emptiness::Opacity,
             approximation: Approximation::Frustum,
             prop1: Prop1Policy::Auto,
+            block_mask: true,
         }
     }
 }

@@ -7,7 +7,8 @@ use crate::camera::Camera;
 use crate::classify::ClassificationTable;
 use crate::engine;
 use crate::frame::Frame;
-use crate::kernel::{KernelContext, VolumeLayout};
+use crate::kernel::blocks::BLOCK_SIZE;
+use crate::kernel::{BlockMask, KernelContext, SimdLevel, VolumeLayout};
 use crate::octree::{MinMaxOctree, Occupancy};
 use crate::options::{Emptiness, EngineKind, RenderOptions};
 use crate::scene::{Mode, Scene};
@@ -51,6 +52,7 @@ pub struct Renderer {
     progress: Option<ProgressFn>,
     trees: Vec<(usize, TreeCache)>,
     occ: Option<OccCache>,
+    blocks: Option<(Weak<MinMaxOctree>, ClassKey, Arc<BlockMask>)>,
     layout: Option<(bool, usize, Arc<VolumeLayout>)>,
 }
 
@@ -148,6 +150,34 @@ impl Renderer {
         Ok(occ)
     }
 
+    /// The block mask for this scene (its 4³ min–max built once per volume, the bits
+    /// re-classified only when the classification changes).
+    fn block_mask(
+        &mut self,
+        scene: &Scene,
+        options: &RenderOptions,
+    ) -> Result<Arc<BlockMask>, VolcastError> {
+        let tree = self.octree(&scene.volume, BLOCK_SIZE)?;
+        let key = ClassKey {
+            tf: scene.tf.clone(),
+            range: scene.volume.value_range(),
+            step_voxels: scene.step_voxels,
+            mode: scene.mode,
+            emptiness: options.emptiness,
+        };
+        let wt = Arc::downgrade(&tree);
+        if let Some((t, k, m)) = &self.blocks {
+            if Weak::ptr_eq(t, &wt) && *k == key {
+                return Ok(m.clone());
+            }
+        }
+        let table = ClassificationTable::new(&scene.tf, key.range, scene.step_voxels);
+        let occ = Occupancy::classify(&tree, &table, scene.mode, options.emptiness);
+        let mask = Arc::new(BlockMask::from_occupancy(&occ));
+        self.blocks = Some((wt, key, mask.clone()));
+        Ok(mask)
+    }
+
     fn layout(
         &mut self,
         volume: &Arc<Volume>,
@@ -181,8 +211,18 @@ impl Renderer {
         let setup = Instant::now();
         let occ = self.occupancy(scene, options)?;
         let layout = self.layout(&scene.volume, options)?;
-        let setup_ms = setup.elapsed().as_secs_f64() * 1e3;
         let kernel = KernelContext::with_layout(scene, options, &layout);
+        // Only the AVX-512 path reads the mask, and only DVR and MIP.
+        let wants_blocks = options.block_mask
+            && kernel.simd_level() == SimdLevel::Avx512
+            && matches!(scene.mode, Mode::Dvr | Mode::Mip);
+        let blocks = if wants_blocks {
+            Some(self.block_mask(scene, options)?)
+        } else {
+            None
+        };
+        let kernel = kernel.with_blocks(blocks);
+        let setup_ms = setup.elapsed().as_secs_f64() * 1e3;
         let (frame, mut stats) = match options.engine {
             EngineKind::Conventional => {
                 let pool = self.pool(options.threads)?;

@@ -22,6 +22,8 @@ pub struct Stats {
     pub segments: u64,
     pub samples_evaluated: u64,
     pub samples_skipped_by_hash: u64,
+    /// Samples dropped by the block mask (empty 4³ blocks inside occupied leaves).
+    pub samples_skipped_by_blocks: u64,
     pub rays_terminated_early: u64,
     /// Standard deviation of per-consumer busy time, in percent of its mean.
     pub load_balance_stddev_pct: f64,

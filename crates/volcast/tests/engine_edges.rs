@@ -119,6 +119,7 @@ fn bad_options_give_clear_errors() {
     ];
     // Refining tables that would be huge per tile.
     let huge = RenderOptions {
+        refine: true,
         hash_bits: 24,
         k: 2,
         prop1: Prop1Policy::Never,

@@ -64,6 +64,7 @@ pub fn render(
                     c[2] += r.samples_evaluated as u64;
                     c[3] += r.samples_skipped as u64;
                     c[4] += r.terminated_early as u64;
+                    c[5] += r.samples_skipped_by_blocks as u64;
                     px.push(r.rgba);
                 }
             }
@@ -91,6 +92,7 @@ pub fn render(
         segments: get(1),
         samples_evaluated: get(2),
         samples_skipped_by_hash: get(3),
+        samples_skipped_by_blocks: get(5),
         rays_terminated_early: get(4),
         k_used: 1,
         proposition1_holds: true,

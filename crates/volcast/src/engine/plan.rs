@@ -323,6 +323,7 @@ impl<'a> FramePlan<'a> {
 pub struct Counters {
     pub samples_evaluated: u64,
     pub samples_skipped: u64,
+    pub samples_skipped_by_blocks: u64,
     pub rays_terminated_early: u64,
 }
 
@@ -344,6 +345,7 @@ pub fn consume(
         let res = kernel.render_ray(&r.ray, &span, work.ranges_of(r), filter.as_ref());
         c.samples_evaluated += res.samples_evaluated as u64;
         c.samples_skipped += res.samples_skipped as u64;
+        c.samples_skipped_by_blocks += res.samples_skipped_by_blocks as u64;
         c.rays_terminated_early += res.terminated_early as u64;
         out.push(res.rgba);
     }

@@ -92,6 +92,7 @@ pub fn render(
         stats.segments += o.segments;
         stats.samples_evaluated += o.counters.samples_evaluated;
         stats.samples_skipped_by_hash += o.counters.samples_skipped;
+        stats.samples_skipped_by_blocks += o.counters.samples_skipped_by_blocks;
         stats.rays_terminated_early += o.counters.rays_terminated_early;
     }
     stats.producer_busy_ms = match options.pipeline {

@@ -41,6 +41,8 @@ struct Geo {
     safe: __m512i,
     check: bool,
     ptr: *const u8,
+    /// The block mask's words and its x and x·y block strides.
+    blocks: Option<(*const u32, __m512i, __m512i)>,
 }
 
 /// Renders one ray.
@@ -85,6 +87,13 @@ pub(crate) unsafe fn render(
         safe: seti(v.pair_safe_max.min(i32::MAX as usize)),
         check: v.pair_check,
         ptr,
+        blocks: sh.blocks.as_ref().map(|b| {
+            (
+                b.words.as_ptr(),
+                seti(b.blocks[0]),
+                seti(b.blocks[0] * b.blocks[1]),
+            )
+        }),
     };
     match kind {
         U8 => run::<U8>(sh, v, &geo, ray, ranges, filter),
@@ -359,6 +368,27 @@ unsafe fn filter_keep_runs(f: &Filter, m: __mmask16, c: [__m512i; 3], shift: u32
     m & keep as __mmask16
 }
 
+/// Lanes of `m` whose cells `c` lie in a block the mask keeps.
+#[target_feature(enable = "avx512f,avx2,fma")]
+#[inline]
+unsafe fn block_keep(
+    m: __mmask16,
+    c: [__m512i; 3],
+    (words, nx, nxy): (*const u32, __m512i, __m512i),
+) -> __mmask16 {
+    const S: u32 = super::blocks::BLOCK_SHIFT;
+    let b = _mm512_add_epi32(
+        _mm512_srli_epi32::<S>(c[0]),
+        _mm512_add_epi32(
+            _mm512_mullo_epi32(_mm512_srli_epi32::<S>(c[1]), nx),
+            _mm512_mullo_epi32(_mm512_srli_epi32::<S>(c[2]), nxy),
+        ),
+    );
+    let word = gather_u32(m, _mm512_srli_epi32::<5>(b), words);
+    let bit = _mm512_srlv_epi32(word, _mm512_and_si512(b, _mm512_set1_epi32(31)));
+    _mm512_mask_test_epi32_mask(m, bit, _mm512_set1_epi32(1))
+}
+
 /// `Lighting::shade` on the lanes of `m`.
 #[target_feature(enable = "avx512f,avx2,fma")]
 #[inline]
@@ -518,6 +548,14 @@ unsafe fn run<const K: u8>(
                 None => filter_keep(fl, m, c),
             };
             out.skipped += m.count_ones() - keep.count_ones();
+            m = keep;
+            if m == 0 {
+                continue;
+            }
+        }
+        if let Some(bm) = g.blocks {
+            let keep = block_keep(m, c, bm);
+            out.block_skipped += m.count_ones() - keep.count_ones();
             m = keep;
             if m == 0 {
                 continue;

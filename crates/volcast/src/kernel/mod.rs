@@ -28,11 +28,13 @@ use crate::transfer::LUT_SIZE;
 mod avx2;
 #[cfg(target_arch = "x86_64")]
 mod avx512;
+pub mod blocks;
 pub mod layout;
 mod modes;
 mod scalar;
 mod simd;
 
+pub use blocks::BlockMask;
 pub use layout::VolumeLayout;
 pub use simd::{available_levels, detect_best, resolve, SimdLevel};
 
@@ -50,6 +52,8 @@ pub struct RayResult {
     pub rgba: [f32; 4],
     pub samples_evaluated: u32,
     pub samples_skipped: u32,
+    /// Samples dropped by the block mask (empty 4³ blocks inside occupied leaves).
+    pub samples_skipped_by_blocks: u32,
     pub terminated_early: bool,
 }
 
@@ -118,6 +122,8 @@ pub(crate) struct Shared {
     pub grad_scale: [f32; 3],
     pub inv_spacing: crate::math::Vec3,
     pub dt: f64,
+    /// Empty 4³ blocks to drop before fetching voxels (DVR and MIP, AVX-512 path).
+    pub blocks: Option<std::sync::Arc<BlockMask>>,
 }
 
 /// Per-axis hash tables of a [`LeafFilter`]: the slot of the sample with cell
@@ -367,6 +373,7 @@ impl<'a> KernelContext<'a> {
             ],
             inv_spacing: inv,
             dt: scene.step(),
+            blocks: None,
         };
         let (mut level, mut simd_name) = simd::choose(options.simd);
         let view_ok = match &layout {
@@ -386,6 +393,20 @@ impl<'a> KernelContext<'a> {
             simd_name,
             filter_cache: OnceLock::new(),
         }
+    }
+
+    /// Uses `mask` (classified for this scene, on this volume's grid) to drop samples
+    /// in empty blocks. The caller guarantees both; a mask of another grid is ignored.
+    pub fn with_blocks(mut self, mask: Option<std::sync::Arc<BlockMask>>) -> Self {
+        let want = self.scene.volume.dims().map(|n| {
+            if n <= 1 {
+                1
+            } else {
+                (n - 1).div_ceil(blocks::BLOCK_SIZE)
+            }
+        });
+        self.shared.blocks = mask.filter(|m| m.blocks == want);
+        self
     }
 
     pub fn table(&self) -> &ClassificationTable {
@@ -512,6 +533,7 @@ impl<'a> KernelContext<'a> {
             rgba,
             samples_evaluated: raw.evaluated,
             samples_skipped: raw.skipped,
+            samples_skipped_by_blocks: raw.block_skipped,
             terminated_early: raw.terminated,
         }
     }
@@ -524,6 +546,7 @@ pub(crate) struct Raw {
     pub max: f32,
     pub evaluated: u32,
     pub skipped: u32,
+    pub block_skipped: u32,
     pub terminated: bool,
 }
 
@@ -535,6 +558,7 @@ impl Default for Raw {
             max: f32::NEG_INFINITY,
             evaluated: 0,
             skipped: 0,
+            block_skipped: 0,
             terminated: false,
         }
     }
