@@ -173,7 +173,7 @@ pub struct EngineArgs {
     /// Refining by the leaf hash table: on or off.
     #[arg(long, value_name = "on|off")]
     pub refine: Option<String>,
-    /// Block mask (skip empty 4³ blocks inside occupied leaves, AVX-512): on or off.
+    /// Block mask (skip empty 4³ blocks inside occupied leaves): on or off.
     #[arg(long, value_name = "on|off")]
     pub block_mask: Option<String>,
     /// Size of the refining table as a power of two.

@@ -145,7 +145,7 @@ pub struct RenderOptions {
     /// When the paper's Proposition 1 (checked every frame) lowers k.
     pub prop1: Prop1Policy,
     /// Drop samples in empty 4³ blocks inside occupied leaves before fetching their
-    /// voxels (kernel/blocks.rs; AVX-512 path, DVR and MIP).
+    /// voxels (kernel/blocks.rs; DVR and MIP).
     pub block_mask: bool,
 }
 

@@ -8,7 +8,7 @@ use crate::classify::ClassificationTable;
 use crate::engine;
 use crate::frame::Frame;
 use crate::kernel::blocks::BLOCK_SIZE;
-use crate::kernel::{BlockMask, KernelContext, SimdLevel, VolumeLayout};
+use crate::kernel::{BlockMask, KernelContext, VolumeLayout};
 use crate::octree::{MinMaxOctree, Occupancy};
 use crate::options::{Emptiness, EngineKind, RenderOptions};
 use crate::scene::{Mode, Scene};
@@ -212,10 +212,8 @@ impl Renderer {
         let occ = self.occupancy(scene, options)?;
         let layout = self.layout(&scene.volume, options)?;
         let kernel = KernelContext::with_layout(scene, options, &layout);
-        // Only the AVX-512 path reads the mask, and only DVR and MIP.
-        let wants_blocks = options.block_mask
-            && kernel.simd_level() == SimdLevel::Avx512
-            && matches!(scene.mode, Mode::Dvr | Mode::Mip);
+        // The mask serves DVR and MIP (the other modes take their own path).
+        let wants_blocks = options.block_mask && matches!(scene.mode, Mode::Dvr | Mode::Mip);
         let blocks = if wants_blocks {
             Some(self.block_mask(scene, options)?)
         } else {

@@ -38,6 +38,8 @@ struct Geo {
     safe: __m256i,
     check: bool,
     ptr: *const u8,
+    /// The block mask's words and its x and x·y block strides.
+    blocks: Option<(*const u32, __m256i, __m256i)>,
 }
 
 /// Renders one ray.
@@ -82,6 +84,13 @@ pub(crate) unsafe fn render(
         safe: seti(v.pair_safe_max.min(i32::MAX as usize)),
         check: v.pair_check,
         ptr,
+        blocks: sh.blocks.as_ref().map(|b| {
+            (
+                b.words.as_ptr(),
+                seti(b.blocks[0]),
+                seti(b.blocks[0] * b.blocks[1]),
+            )
+        }),
     };
     match kind {
         U8 => run::<U8>(sh, v, &geo, ray, ranges, filter),
@@ -321,6 +330,28 @@ unsafe fn filter_keep(f: &Filter, m: Mask, c: [__m256i; 3]) -> Mask {
     _mm256_and_si256(m, _mm256_cmpeq_epi32(_mm256_and_si256(bit, one), one))
 }
 
+/// Lanes of `m` whose cells `c` lie in a block the mask keeps.
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+unsafe fn block_keep(
+    m: Mask,
+    c: [__m256i; 3],
+    (words, nx, nxy): (*const u32, __m256i, __m256i),
+) -> Mask {
+    const S: i32 = super::blocks::BLOCK_SHIFT as i32;
+    let b = _mm256_add_epi32(
+        _mm256_srli_epi32::<S>(c[0]),
+        _mm256_add_epi32(
+            _mm256_mullo_epi32(_mm256_srli_epi32::<S>(c[1]), nx),
+            _mm256_mullo_epi32(_mm256_srli_epi32::<S>(c[2]), nxy),
+        ),
+    );
+    let word = gather_u32(m, _mm256_srli_epi32::<5>(b), words);
+    let bit = _mm256_srlv_epi32(word, _mm256_and_si256(b, _mm256_set1_epi32(31)));
+    let one = _mm256_set1_epi32(1);
+    _mm256_and_si256(m, _mm256_cmpeq_epi32(_mm256_and_si256(bit, one), one))
+}
+
 #[target_feature(enable = "avx2,fma")]
 #[inline]
 #[allow(clippy::too_many_arguments)]
@@ -499,10 +530,16 @@ unsafe fn run<const K: u8>(
             if kept == 0 {
                 continue;
             }
-            out.evaluated += kept;
-        } else {
-            out.evaluated += n as u32;
         }
+        if let Some(bm) = g.blocks {
+            let keep = block_keep(m, c, bm);
+            out.block_skipped += bits(m).count_ones() - bits(keep).count_ones();
+            m = keep;
+            if bits(m) == 0 {
+                continue;
+            }
+        }
+        out.evaluated += bits(m).count_ones();
         let value = trilinear::<K>(g, v, m, offset(g, m, c), f);
         if !dvr {
             best = _mm256_blendv_ps(best, _mm256_max_ps(value, best), _mm256_castsi256_ps(m));

@@ -3,7 +3,7 @@
 //!
 //! Why: the producer streams whole octree leaves (8³), which is coarse for thin
 //! structures — in the aneurism only about 5 % of the samples inside occupied leaves have
-//! non-zero opacity. The AVX-512 path tests a batch's cells against this mask before it
+//! non-zero opacity. Every code path tests a batch's cells against this mask before it
 //! fetches any voxel and drops the lanes in empty blocks. Exact for the octree's reason:
 //! a block's min–max includes its one-voxel apron, so a sample in an empty block
 //! classifies to zero opacity (or cannot change a MIP/MinIP).

@@ -122,7 +122,7 @@ pub(crate) struct Shared {
     pub grad_scale: [f32; 3],
     pub inv_spacing: crate::math::Vec3,
     pub dt: f64,
-    /// Empty 4³ blocks to drop before fetching voxels (DVR and MIP, AVX-512 path).
+    /// Empty 4³ blocks to drop before fetching voxels (DVR and MIP).
     pub blocks: Option<std::sync::Arc<BlockMask>>,
 }
 

@@ -161,6 +161,12 @@ fn run<T: Native>(
                     continue;
                 }
             }
+            if let Some(bm) = &sh.blocks {
+                if !bm.keeps([ci, cj, ck]) {
+                    out.block_skipped += 1;
+                    continue;
+                }
+            }
             out.evaluated += 1;
             let value = corners(data, v, v.cell_offset(ci, cj, ck), [fx, fy, fz]);
             match sh.mode {
