@@ -368,6 +368,110 @@ unsafe fn filter_keep_runs(f: &Filter, m: __mmask16, c: [__m512i; 3], shift: u32
     m & keep as __mmask16
 }
 
+/// Whether [`differences_u8_linear`] cannot serve these lanes (then `shade` takes the
+/// general path: six clamped trilinear samples).
+#[target_feature(enable = "avx512f,avx2,fma")]
+#[inline]
+fn grad_is_slow<const K: u8>(g: &Geo, m: __mmask16, c: [__m512i; 3]) -> bool {
+    if K != U8 || g.shape.is_some() || g.tables.is_some() {
+        return true;
+    }
+    let one = _mm512_set1_epi32(1);
+    (0..3).any(|a| {
+        _mm512_mask_cmplt_epi32_mask(m, c[a], one) != 0
+            || _mm512_mask_cmpgt_epi32_mask(m, c[a], _mm512_sub_epi32(g.cmax[a], one)) != 0
+    })
+}
+
+/// Central differences `T(p + e_a) − T(p − e_a)` of 8-bit data in the linear layout from
+/// twelve row gathers instead of the general path's twenty-four: the four rows of the
+/// sample's cell read one voxel early give both x-neighbours' cells (bytes x−1 … x+2),
+/// and four more rows on each side give y and z. Valid when every lane's cell is at
+/// least one voxel inside each face (no clamping; every read stays in the array);
+/// `None` otherwise.
+#[target_feature(enable = "avx512f,avx2,fma")]
+#[inline]
+unsafe fn differences_u8_linear<const K: u8>(
+    g: &Geo,
+    m: __mmask16,
+    c: [__m512i; 3],
+    f: [__m512; 3],
+) -> Option<[__m512; 3]> {
+    if grad_is_slow::<K>(g, m, c) {
+        return None;
+    }
+    let z = _mm512_setzero_si512();
+    let ff = _mm512_set1_epi32(0xFF);
+    let row = |o: __m512i| _mm512_mask_i32gather_epi32::<1>(z, m, o, g.ptr as *const _);
+    let byte = |w: __m512i, k: u32| {
+        _mm512_cvtepi32_ps(_mm512_and_si512(
+            _mm512_srlv_epi32(w, _mm512_set1_epi32(8 * k as i32)),
+            ff,
+        ))
+    };
+    // Interpolated along x at weight fx from bytes (k, k + 1) of a row.
+    let along_x = |w: __m512i, k: u32| lerp(byte(w, k), byte(w, k + 1), f[0]);
+    let off = offset(g, m, c);
+    let (sy, sz) = (g.dy, g.dz);
+    let at = |dy: i32, dz: i32| {
+        let o = _mm512_add_epi32(
+            off,
+            _mm512_add_epi32(
+                _mm512_mullo_epi32(sy, _mm512_set1_epi32(dy)),
+                _mm512_mullo_epi32(sz, _mm512_set1_epi32(dz)),
+            ),
+        );
+        row(o)
+    };
+    // Rows (y + j, z + k) read from x − 1: bytes x−1, x, x+1, x+2.
+    let early = |dy: i32, dz: i32| {
+        let o = _mm512_add_epi32(
+            _mm512_sub_epi32(off, g.dx),
+            _mm512_add_epi32(
+                _mm512_mullo_epi32(sy, _mm512_set1_epi32(dy)),
+                _mm512_mullo_epi32(sz, _mm512_set1_epi32(dz)),
+            ),
+        );
+        row(o)
+    };
+    let (r00, r10, r01, r11) = (early(0, 0), early(1, 0), early(0, 1), early(1, 1));
+    // The cell's four rows interpolated along x, from the early rows' bytes 1 and 2.
+    let (x00, x10, x01, x11) = (
+        along_x(r00, 1),
+        along_x(r10, 1),
+        along_x(r01, 1),
+        along_x(r11, 1),
+    );
+    let bilerp = |a: __m512, b: __m512, c2: __m512, d: __m512| {
+        lerp(lerp(a, b, f[1]), lerp(c2, d, f[1]), f[2])
+    };
+    let gx = _mm512_sub_ps(
+        bilerp(
+            along_x(r00, 2),
+            along_x(r10, 2),
+            along_x(r01, 2),
+            along_x(r11, 2),
+        ),
+        bilerp(
+            along_x(r00, 0),
+            along_x(r10, 0),
+            along_x(r01, 0),
+            along_x(r11, 0),
+        ),
+    );
+    let (ym0, ym1, yp0, yp1) = (at(-1, 0), at(-1, 1), at(2, 0), at(2, 1));
+    let gy = _mm512_sub_ps(
+        bilerp(x10, along_x(yp0, 0), x11, along_x(yp1, 0)),
+        bilerp(along_x(ym0, 0), x00, along_x(ym1, 0), x01),
+    );
+    let (zm0, zm1, zp0, zp1) = (at(0, -1), at(1, -1), at(0, 2), at(1, 2));
+    let gz = _mm512_sub_ps(
+        bilerp(x01, x11, along_x(zp0, 0), along_x(zp1, 0)),
+        bilerp(along_x(zm0, 0), along_x(zm1, 0), x00, x10),
+    );
+    Some([gx, gy, gz])
+}
+
 /// Lanes of `m` whose cells `c` lie in a block the mask keeps.
 #[target_feature(enable = "avx512f,avx2,fma")]
 #[inline]
@@ -407,7 +511,13 @@ unsafe fn shade<const K: u8>(
     let light = sh.light.as_ref().expect("shade only with lighting");
     let one = _mm512_set1_ps(1.0);
     let mut grad = [_mm512_setzero_ps(); 3];
-    for a in 0..3 {
+    let fast = differences_u8_linear::<K>(g, m, c, f);
+    if let Some(d) = fast {
+        for a in 0..3 {
+            grad[a] = _mm512_mul_ps(d[a], _mm512_set1_ps(sh.grad_scale[a]));
+        }
+    }
+    for a in (0..3).filter(|_| fast.is_none()) {
         let mut val = [_mm512_setzero_ps(); 2];
         for (s, sign) in [1.0f32, -1.0].into_iter().enumerate() {
             let (ca, fa) = cell(
