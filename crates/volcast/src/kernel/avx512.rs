@@ -549,12 +549,32 @@ unsafe fn shade<const K: u8>(
     );
     let lit = _mm512_mask_cmp_ps_mask::<_CMP_GT_OQ>(m, len, _mm512_set1_ps(light.min_gradient));
     let cos = _mm512_abs_ps(_mm512_maskz_div_ps(lit, dot, len));
-    let (pi, pw) = table_pos(
-        _mm512_mul_ps(cos, _mm512_set1_ps(light.pow_scale)),
-        light.pow_scale,
-        (light.pow.len() - 3) as i32,
-    );
-    let spec = lookup(lit, pi, pw, light.pow.as_ptr());
+    let spec = match light.whole_shininess {
+        Some(e) => {
+            // c^e by square-and-multiply on c clamped to [0, 1] (the table's domain).
+            let mut base = _mm512_min_ps(cos, one);
+            let mut acc = one;
+            let mut e = e;
+            while e > 0 {
+                if e & 1 == 1 {
+                    acc = _mm512_mul_ps(acc, base);
+                }
+                e >>= 1;
+                if e > 0 {
+                    base = _mm512_mul_ps(base, base);
+                }
+            }
+            _mm512_maskz_mov_ps(lit, acc)
+        }
+        None => {
+            let (pi, pw) = table_pos(
+                _mm512_mul_ps(cos, _mm512_set1_ps(light.pow_scale)),
+                light.pow_scale,
+                (light.pow.len() - 3) as i32,
+            );
+            lookup(lit, pi, pw, light.pow.as_ptr())
+        }
+    };
     let diff = _mm512_mask_blend_ps(lit, one, cos);
     let k = _mm512_fmadd_ps(
         _mm512_set1_ps(light.diffuse),

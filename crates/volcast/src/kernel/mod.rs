@@ -68,6 +68,9 @@ pub(crate) struct LightF32 {
     /// `c · pow_scale` is the table position of `c`.
     pub pow_scale: f32,
     pub min_gradient: f32,
+    /// The shininess when it is a whole number from 1 to 1024: then the SIMD path
+    /// raises to it by repeated squaring (a few multiplies, no table gathers).
+    pub whole_shininess: Option<u32>,
 }
 
 impl LightF32 {
@@ -88,6 +91,8 @@ impl LightF32 {
             pow,
             pow_scale: n as f32,
             min_gradient: MIN_GRADIENT as f32,
+            whole_shininess: (l.shininess.fract() == 0.0 && (1.0..=1024.0).contains(&l.shininess))
+                .then_some(l.shininess as u32),
         }
     }
 
