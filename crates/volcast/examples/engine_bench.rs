@@ -244,6 +244,42 @@ fn configs(threads: usize) -> Vec<(&'static str, RenderOptions)> {
             }),
         ),
         (
+            "stream-avx2",
+            s(RenderOptions {
+                simd: volcast::options::SimdChoice::Avx2,
+                ..base.clone()
+            }),
+        ),
+        (
+            "stream-scalar",
+            s(RenderOptions {
+                simd: volcast::options::SimdChoice::Scalar,
+                ..base.clone()
+            }),
+        ),
+        (
+            "stream-tile8",
+            s(RenderOptions {
+                tile_size: 8,
+                ..base.clone()
+            }),
+        ),
+        (
+            "stream-tile8-k4",
+            s(RenderOptions {
+                tile_size: 8,
+                k: 4,
+                ..base.clone()
+            }),
+        ),
+        (
+            "stream-tile32",
+            s(RenderOptions {
+                tile_size: 32,
+                ..base.clone()
+            }),
+        ),
+        (
             "stream-noet",
             s(RenderOptions {
                 early_termination: None,
@@ -387,6 +423,7 @@ fn main() {
                 simd = s.simd.clone();
             }
             let m = median(&mut times);
+            }
             ks.sort_unstable();
             print!(
                 "{:>26}",
