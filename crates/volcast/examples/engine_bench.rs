@@ -423,7 +423,6 @@ fn main() {
                 simd = s.simd.clone();
             }
             let m = median(&mut times);
-            }
             ks.sort_unstable();
             print!(
                 "{:>26}",
