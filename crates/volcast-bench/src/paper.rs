@@ -154,7 +154,7 @@ pub fn paper_variants(pipeline: Option<Pipeline>, threads: Option<usize>) -> Vec
         ),
         Variant::new(
             "default",
-            "volcast's defaults: streaming, k=8, 4³ block mask, no refining, linear layout",
+            "volcast's defaults: streaming, k=8, 4³ block mask, no refining, linear layout, no prefetch",
             RenderOptions {
                 threads,
                 ..engine_options(EngineKind::Streaming)

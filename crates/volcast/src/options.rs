@@ -167,7 +167,9 @@ impl Default for RenderOptions {
             // cost 10 % more memory (docs/kernel.md), so the paper's layout is opt-in.
             bricked: false,
             brick_size: 32,
-            prefetch: true,
+            // Measured: software prefetch is 0–3.5 % slower than the hardware
+            // prefetcher alone here (docs/performance.md); the paper's technique is opt-in.
+            prefetch: false,
             assignment: Assignment::StaticZOrder,
             pipeline: Pipeline::Fused,
             producers: 1,
