@@ -17,7 +17,7 @@ use crate::engine::plan::{FramePlan, Scratch};
 use crate::interp::{trilinear, Voxel};
 use crate::octree::Occupancy;
 use crate::options::RenderOptions;
-use crate::ray::index_point;
+use crate::ray::{index_point, sample_span};
 use crate::refine::leaf_of;
 use crate::scene::{Mode, Scene};
 use crate::segments::TileWork;
@@ -116,15 +116,26 @@ fn check<T: Voxel>(
     let inv = plan.geo.inv_spacing;
     let dt = scene.step();
     let occ = plan.geo.occ;
-    for r in &work.rays {
-        let Some(span) = r.span else { continue };
+    let tile = work.tile.expect("a produced tile");
+    for (n, r) in work.rays.iter().enumerate() {
+        // The audit's own ray and span: the producer leaves the rays of empty subtiles
+        // unset, and those must be empty too.
+        let (px, py) = (tile.x0 + n as u32 % tile.w, tile.y0 + n as u32 / tile.w);
+        let ray = plan.geo.ray_at(px as f64 + 0.5, py as f64 + 0.5);
+        let Some(span) = sample_span(v, &ray, dt) else {
+            continue;
+        };
         a.rays += 1;
-        let ranges = work.ranges_of(r);
+        let ranges = if r.span.is_some() {
+            work.ranges_of(r)
+        } else {
+            &[]
+        };
         let filter = plan.filter(work, r);
         let mut missed = false;
         for i in 0..span.count {
             a.samples += 1;
-            let p = index_point(&r.ray, span.t(i, dt), inv);
+            let p = index_point(&ray, span.t(i, dt), inv);
             let value = trilinear(data, dims, p);
             let opaque = match scene.mode {
                 Mode::Dvr => table.classify(value)[3] > 0.0,

@@ -110,10 +110,18 @@ impl<'a> FramePlan<'a> {
         work.segments = 0;
         let g = &self.geo;
         let dt = g.dt;
+        let k = self.k.k;
+        // With the frustum scheme a ray is set up only when its subtile has work: the
+        // pixels of empty subtiles (often most of a tile) stay transparent unvisited.
+        let lazy = k > 1 && !g.occ.is_empty() && self.scheme == Approximation::Frustum;
         for py in tile.y0..tile.y0 + tile.h {
             for px in tile.x0..tile.x0 + tile.w {
-                let ray = g.ray_at(px as f64 + 0.5, py as f64 + 0.5);
-                let span = sample_span(g.volume, &ray, dt);
+                let (ray, span) = if lazy {
+                    (g.ray_at(0.5, 0.5), None)
+                } else {
+                    let ray = g.ray_at(px as f64 + 0.5, py as f64 + 0.5);
+                    (ray, sample_span(g.volume, &ray, dt))
+                };
                 work.rays.push(RayWork {
                     ray,
                     span,
@@ -123,7 +131,6 @@ impl<'a> FramePlan<'a> {
                 });
             }
         }
-        let k = self.k.k;
         if k <= 1 || g.occ.is_empty() {
             self.per_ray(work);
             return;
@@ -172,10 +179,17 @@ impl<'a> FramePlan<'a> {
                         None
                     }
                 };
+                if lazy && scratch.intervals.is_empty() {
+                    continue;
+                }
                 for py in y0..y1 {
                     for px in x0..x1 {
                         let ri = ((py - tile.y0) * tile.w + (px - tile.x0)) as usize;
                         let rw = &mut work.rays[ri];
+                        if lazy {
+                            rw.ray = g.ray_at(px as f64 + 0.5, py as f64 + 0.5);
+                            rw.span = sample_span(g.volume, &rw.ray, dt);
+                        }
                         let Some(span) = rw.span else { continue };
                         let off = match &offset_ortho {
                             Some(f) => f.offset(&rw.ray),
