@@ -58,7 +58,7 @@ impl PyCamera {
 
 /// A one-voxel volume to check a camera's numbers before any real volume is at hand.
 fn probe_volume() -> Volume {
-    Volume::new([1, 1, 1], VoxelData::U8(vec![0])).expect("1 voxel")
+    Volume::new([1, 1, 1], VoxelData::U8(vec![0].into())).expect("1 voxel")
 }
 
 #[pymethods]

@@ -49,10 +49,10 @@ fn copy_xfastest<T: Element + Copy>(view: ArrayView3<'_, T>, pos: [usize; 3]) ->
     }
 }
 
-fn extract_data<T: Element + Copy>(
+fn extract_data<T: Element + volcast::Sample>(
     array: &Bound<'_, PyAny>,
     pos: [usize; 3],
-    wrap: fn(Vec<T>) -> VoxelData,
+    wrap: fn(volcast::Samples<T>) -> VoxelData,
 ) -> PyResult<([usize; 3], VoxelData)> {
     let ro: PyReadonlyArray3<'_, T> = array.extract()?;
     let view = ro.as_array();
@@ -63,7 +63,7 @@ fn extract_data<T: Element + Copy>(
             "the array is empty (shape {shape:?}); a volume needs at least one voxel"
         )));
     }
-    Ok((dims, wrap(copy_xfastest(view, pos))))
+    Ok((dims, wrap(copy_xfastest(view, pos).into())))
 }
 
 fn warn(py: Python<'_>, msg: &str) -> PyResult<()> {

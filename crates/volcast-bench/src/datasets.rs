@@ -176,7 +176,7 @@ pub fn read_raw_u8(path: &Path) -> Result<Volume> {
         );
     }
     let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
-    Ok(Volume::new(dims, VoxelData::U8(bytes))?)
+    Ok(Volume::new(dims, VoxelData::U8(bytes.into()))?)
 }
 
 /// Largest volume `upsample_trilinear` makes (2^31 voxels, 2 GiB of u8).
@@ -252,7 +252,7 @@ pub fn upsample_trilinear(volume: &Volume, to: [usize; 3]) -> Result<Volume> {
             sp[a]
         }
     });
-    Ok(Volume::new(to, VoxelData::U8(out))?
+    Ok(Volume::new(to, VoxelData::U8(out.into()))?
         .with_spacing(spacing)?
         .with_origin(volume.origin())?)
 }
@@ -286,7 +286,7 @@ mod tests {
     fn upsampling_interpolates_linear_fields_between_points() {
         // v = 10·x on 4 voxels; upsampled to 7, x = i/2: values 0,5,10,…,30.
         let data: Vec<u8> = (0..4 * 2 * 2).map(|i| (10 * (i % 4)) as u8).collect();
-        let v = Volume::new([4, 2, 2], VoxelData::U8(data)).unwrap();
+        let v = Volume::new([4, 2, 2], VoxelData::U8(data.into())).unwrap();
         let up = upsample_trilinear(&v, [7, 2, 2]).unwrap();
         for i in 0..7 {
             assert_eq!(up.value(i, 1, 1), 5.0 * i as f64);
@@ -297,7 +297,7 @@ mod tests {
 
     #[test]
     fn upsampling_refuses_other_types_and_absurd_sizes() {
-        let f = Volume::new([2, 2, 2], VoxelData::F32(vec![0.0; 8])).unwrap();
+        let f = Volume::new([2, 2, 2], VoxelData::F32(vec![0.0; 8].into())).unwrap();
         assert!(upsample_trilinear(&f, [4, 4, 4]).is_err());
         let v = ramp([2, 2, 2]);
         assert!(upsample_trilinear(&v, [0, 4, 4]).is_err());

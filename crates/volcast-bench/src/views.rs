@@ -147,7 +147,7 @@ mod tests {
 
     #[test]
     fn exported_camera_sees_the_centre_along_its_axis() {
-        let v = Volume::new([8, 6, 4], VoxelData::U8(vec![0; 192])).unwrap();
+        let v = Volume::new([8, 6, 4], VoxelData::U8(vec![0; 192].into())).unwrap();
         let view = random_views(7, 1)[0];
         let e = export_camera(&v, &view, 32, 32).unwrap();
         let cam = view.camera(&v, 32, 32).unwrap();

@@ -761,7 +761,7 @@ fn assemble(
     format::build_volume(
         label,
         [cols, rows, depth],
-        volcast::VoxelData::F32(vals),
+        volcast::VoxelData::F32(vals.into()),
         geometry,
         &fmt,
         &orientation,

@@ -375,30 +375,21 @@ pub fn convert(
     let rescale = rescale.filter(|&(s, i)| !(s == 1.0 && i == 0.0));
     if rescale.is_none() {
         match ty {
-            SampleType::U8 => return VoxelData::U8(bytes[..n].to_vec()),
+            SampleType::U8 => return VoxelData::U8(bytes[..n].to_vec().into()),
             SampleType::U16 => {
-                return VoxelData::U16(decode_direct(
-                    bytes,
-                    big_endian,
-                    u16::from_le_bytes,
-                    u16::from_be_bytes,
-                ))
+                return VoxelData::U16(
+                    decode_direct(bytes, big_endian, u16::from_le_bytes, u16::from_be_bytes).into(),
+                )
             }
             SampleType::I16 => {
-                return VoxelData::I16(decode_direct(
-                    bytes,
-                    big_endian,
-                    i16::from_le_bytes,
-                    i16::from_be_bytes,
-                ))
+                return VoxelData::I16(
+                    decode_direct(bytes, big_endian, i16::from_le_bytes, i16::from_be_bytes).into(),
+                )
             }
             SampleType::F32 => {
-                return VoxelData::F32(decode_direct(
-                    bytes,
-                    big_endian,
-                    f32::from_le_bytes,
-                    f32::from_be_bytes,
-                ))
+                return VoxelData::F32(
+                    decode_direct(bytes, big_endian, f32::from_le_bytes, f32::from_be_bytes).into(),
+                )
             }
             SampleType::I8 => {
                 notes.push("int8 samples widened to int16".into());

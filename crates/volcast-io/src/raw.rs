@@ -149,7 +149,7 @@ fn size_mismatch(path: &Path, dims: [usize; 3], ty: &str, want: u64, got: u64) -
 /// Little-endian bytes to voxel data.
 pub fn decode_le(bytes: &[u8], ty: VoxelType) -> VoxelData {
     match ty {
-        VoxelType::U8 => VoxelData::U8(bytes.to_vec()),
+        VoxelType::U8 => VoxelData::U8(bytes.to_vec().into()),
         VoxelType::U16 => VoxelData::U16(
             bytes
                 .chunks_exact(2)
@@ -199,7 +199,7 @@ mod tests {
         let p = dir.path().join("t_2x1x1_int16.raw");
         std::fs::write(&p, [0x01, 0x00, 0xff, 0xff]).unwrap();
         let v = load_raw(&p, &LoadOptions::default()).unwrap().volume;
-        assert_eq!(v.data(), &VoxelData::I16(vec![1, -1]));
+        assert_eq!(v.data(), &VoxelData::I16(vec![1, -1].into()));
         let short = dir.path().join("t_3x1x1_int16.raw");
         std::fs::write(&short, [0u8; 4]).unwrap();
         let e = load_raw(&short, &LoadOptions::default())

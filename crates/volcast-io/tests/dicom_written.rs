@@ -126,7 +126,7 @@ fn series_sorted_by_position_with_rescale() {
         .iter()
         .flat_map(|b| (0..6).map(move |i| b + i - 1000))
         .collect();
-    assert_eq!(l.volume.data(), &VoxelData::I16(want));
+    assert_eq!(l.volume.data(), &VoxelData::I16(want.into()));
     assert_eq!(l.volume.spacing(), [0.25, 0.5, 1.5]);
     assert_eq!(l.volume.origin(), [-10.0, -20.0, 0.0]);
     assert!(

@@ -52,7 +52,7 @@ fn nrrd_encodings_endianness_and_space() {
     f.extend_from_slice(&be);
     std::fs::write(d.path().join("a.nrrd"), &f).unwrap();
     let l = ld(&d.path().join("a.nrrd"));
-    assert_eq!(l.volume.data(), &VoxelData::I16(ramp()));
+    assert_eq!(l.volume.data(), &VoxelData::I16(ramp().into()));
     assert_eq!(l.volume.spacing(), [0.5, 2.0, 3.0]);
     // RAS → LPS: x and y negate.
     assert_eq!(l.volume.origin(), [-10.0, -20.0, 30.0]);
@@ -65,7 +65,7 @@ fn nrrd_encodings_endianness_and_space() {
     f.extend_from_slice(&gz(&le));
     std::fs::write(d.path().join("b.nrrd"), &f).unwrap();
     let l = ld(&d.path().join("b.nrrd"));
-    assert_eq!(l.volume.data(), &VoxelData::I16(ramp()));
+    assert_eq!(l.volume.data(), &VoxelData::I16(ramp().into()));
     assert_eq!(l.volume.spacing(), [1.0, 1.0, 2.5]);
 
     let text: Vec<String> = ramp().iter().map(|v| v.to_string()).collect();
@@ -75,7 +75,7 @@ fn nrrd_encodings_endianness_and_space() {
     std::fs::write(d.path().join("c.nrrd"), &f).unwrap();
     assert_eq!(
         ld(&d.path().join("c.nrrd")).volume.data(),
-        &VoxelData::I16(ramp())
+        &VoxelData::I16(ramp().into())
     );
 
     // Detached header, data file relative to the header's folder.
@@ -85,7 +85,7 @@ fn nrrd_encodings_endianness_and_space() {
     std::fs::write(d.path().join("sub/v.nhdr"), h).unwrap();
     assert_eq!(
         ld(&d.path().join("sub/v.nhdr")).volume.data(),
-        &VoxelData::I16(ramp())
+        &VoxelData::I16(ramp().into())
     );
 
     // One byte short, and a header that claims a type it does not know.
@@ -162,7 +162,7 @@ fn nifti1_sform_and_integral_rescale() {
     for name in ["ct.nii", "ct.nii.gz"] {
         let l = ld(&d.path().join(name));
         let want: Vec<i16> = (0i16..24).map(|v| v * 100 - 1024).collect();
-        assert_eq!(l.volume.data(), &VoxelData::I16(want), "{name}");
+        assert_eq!(l.volume.data(), &VoxelData::I16(want.into()), "{name}");
         assert!(l.notes.iter().any(|n| n.contains("int16")), "{:?}", l.notes);
         assert_eq!(l.volume.spacing(), [0.5, 0.75, 2.0]);
         // RAS (-0.5, 0, 0) per i is LPS (+0.5, 0, 0); y axis flips to -y; origin (-100, -0, 5).
@@ -175,7 +175,7 @@ fn nifti1_sform_and_integral_rescale() {
     std::fs::write(d.path().join("f.nii"), &f).unwrap();
     assert_eq!(
         ld(&d.path().join("f.nii")).volume.data(),
-        &VoxelData::F32(vec![1.5; 24])
+        &VoxelData::F32(vec![1.5; 24].into())
     );
 }
 
@@ -222,7 +222,7 @@ fn metaimage_local_external_compressed() {
     f.extend_from_slice(&zl(&le));
     std::fs::write(d.path().join("a.mha"), &f).unwrap();
     let l = ld(&d.path().join("a.mha"));
-    assert_eq!(l.volume.data(), &VoxelData::I16(ramp()));
+    assert_eq!(l.volume.data(), &VoxelData::I16(ramp().into()));
     assert_eq!(l.volume.spacing(), [0.5, 1.0, 2.0]);
     assert_eq!(l.volume.origin(), [1.0, 2.0, 3.0]);
     assert_eq!(col(&l, 1), [0.0, -1.0, 0.0]);
@@ -235,7 +235,7 @@ fn metaimage_local_external_compressed() {
     .unwrap();
     assert_eq!(
         ld(&d.path().join("b.mhd")).volume.data(),
-        &VoxelData::I16(ramp())
+        &VoxelData::I16(ramp().into())
     );
     std::fs::write(
         d.path().join("c.mhd"),
@@ -261,7 +261,7 @@ fn vti_base64_zlib_appended_ascii() {
     let b64 = |b: &[u8]| base64::engine::general_purpose::STANDARD.encode(b);
     let d = tempfile::tempdir().unwrap();
     let le: Vec<u8> = ramp().iter().flat_map(|v| v.to_le_bytes()).collect();
-    let want = VoxelData::I16(ramp());
+    let want = VoxelData::I16(ramp().into());
     // Inline base64, uncompressed: UInt32 byte count + data in one base64 run.
     let mut blk = (le.len() as u32).to_le_bytes().to_vec();
     blk.extend_from_slice(&le);
@@ -360,7 +360,7 @@ fn npy_orders_and_conversions() {
     std::fs::write(d.path().join("c.npy"), npy("<i2", false, "(4, 3, 2)", &le)).unwrap();
     let l = ld(&d.path().join("c.npy"));
     assert_eq!(l.volume.dims(), [2, 3, 4]);
-    assert_eq!(l.volume.data(), &VoxelData::I16(ramp()));
+    assert_eq!(l.volume.data(), &VoxelData::I16(ramp().into()));
     // Fortran order, shape (x, y, z).
     std::fs::write(d.path().join("f.npy"), npy("<i2", true, "(2, 3, 4)", &le)).unwrap();
     assert_eq!(ld(&d.path().join("f.npy")).volume.dims(), [2, 3, 4]);
@@ -436,7 +436,7 @@ fn tiff_multipage_and_folder_of_slices() {
     let want: Vec<u16> = (0..4).flat_map(slice).collect();
     let l = ld(&d.path().join("stack.tif"));
     assert_eq!(l.volume.dims(), [2, 3, 4]);
-    assert_eq!(l.volume.data(), &VoxelData::U16(want.clone()));
+    assert_eq!(l.volume.data(), &VoxelData::U16(want.clone().into()));
     // A folder of slices named 1…10 is stacked 1, 2, …, 10 (not 1, 10, 2).
     let dir = d.path().join("slices");
     std::fs::create_dir(&dir).unwrap();

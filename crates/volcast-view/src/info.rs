@@ -131,7 +131,7 @@ mod tests {
 
     #[test]
     fn histogram_counts_every_voxel_in_its_bin() {
-        let v = Volume::new([4, 1, 1], VoxelData::U8(vec![0, 10, 10, 20])).unwrap();
+        let v = Volume::new([4, 1, 1], VoxelData::U8(vec![0, 10, 10, 20].into())).unwrap();
         let (lo, hi, c) = histogram(&v, 4);
         assert_eq!((lo, hi), (0.0, 20.0));
         // Bins of width 5: 0 → bin 0, 10 → bin 2, 20 → last bin.

@@ -53,7 +53,7 @@ fn datasets() -> Vec<(String, Scene)> {
         ("foot-lossy_256x256x256_uint8.raw", [256, 256, 256], "foot"),
     ] {
         if let Ok(bytes) = std::fs::read(dir.join(file)) {
-            let v = Volume::new(dims, VoxelData::U8(bytes)).expect("dims match the file");
+            let v = Volume::new(dims, VoxelData::U8(bytes.into())).expect("dims match the file");
             out.push((
                 tf.to_string(),
                 Scene::new(Arc::new(v), presets::preset(tf).unwrap()),

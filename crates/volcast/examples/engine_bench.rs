@@ -19,7 +19,7 @@ fn load(name: &str, dims: [usize; 3]) -> Option<Volume> {
     let dir =
         std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/paper");
     let bytes = std::fs::read(dir.join(name)).ok()?;
-    Volume::new(dims, VoxelData::U8(bytes)).ok()
+    Volume::new(dims, VoxelData::U8(bytes.into())).ok()
 }
 
 /// Trilinear upsampling of a u8 volume to `n³` (the paper enlarges fuel to 256³).
@@ -38,7 +38,7 @@ fn enlarge(v: &Volume, n: usize) -> Volume {
             }
         }
     }
-    Volume::new([n, n, n], VoxelData::U8(out)).unwrap()
+    Volume::new([n, n, n], VoxelData::U8(out.into())).unwrap()
 }
 
 fn configs(threads: usize) -> Vec<(&'static str, RenderOptions)> {

@@ -100,7 +100,7 @@ mod tests {
 
     #[test]
     fn orthographic_limit_follows_the_pixel_size() {
-        let v = Volume::new([64, 64, 64], VoxelData::U8(vec![0; 64 * 64 * 64])).unwrap();
+        let v = Volume::new([64, 64, 64], VoxelData::U8(vec![0; 64 * 64 * 64].into())).unwrap();
         // View height 2r/zoom; r = sqrt(3)·32. At 256 px and zoom 2: pixel = r/256.
         let o = Orbit {
             orthographic: true,
@@ -121,7 +121,7 @@ mod tests {
 
     #[test]
     fn perspective_close_up_falls_back_to_per_ray() {
-        let v = Volume::new([64, 64, 64], VoxelData::U8(vec![0; 64 * 64 * 64])).unwrap();
+        let v = Volume::new([64, 64, 64], VoxelData::U8(vec![0; 64 * 64 * 64].into())).unwrap();
         let near = Camera::orbit(
             &v,
             &Orbit {

@@ -260,7 +260,7 @@ mod tests {
     use crate::volume::{Volume, VoxelData};
 
     fn cube() -> Volume {
-        Volume::new([8, 8, 8], VoxelData::U8(vec![0; 512])).unwrap()
+        Volume::new([8, 8, 8], VoxelData::U8(vec![0; 512].into())).unwrap()
     }
 
     #[test]

@@ -379,7 +379,7 @@ mod tests {
                 d.push(x * 10);
             }
         }
-        Volume::new(dims, VoxelData::U8(d)).unwrap()
+        Volume::new(dims, VoxelData::U8(d.into())).unwrap()
     }
 
     #[test]

@@ -123,7 +123,7 @@ pub fn shepp_logan(n: usize) -> Volume {
             }
         }
     }
-    Volume::new([n, n, n], VoxelData::U8(data)).expect("dims match data")
+    Volume::new([n, n, n], VoxelData::U8(data.into())).expect("dims match data")
 }
 
 /// The Marschner–Lobb test signal (fM = 6, α = 0.25) at `n³` in float, values in [0, 1].
@@ -143,7 +143,7 @@ pub fn marschner_lobb(n: usize) -> Volume {
             }
         }
     }
-    Volume::new([n, n, n], VoxelData::F32(data)).expect("dims match data")
+    Volume::new([n, n, n], VoxelData::F32(data.into())).expect("dims match data")
 }
 
 /// Resolves `builtin:NAME[:SIZE]`.

@@ -494,7 +494,7 @@ mod tests {
 
     #[test]
     fn ray_generator_matches_the_camera_bit_for_bit() {
-        let v = Volume::new([5, 6, 7], VoxelData::U8(vec![0; 210]))
+        let v = Volume::new([5, 6, 7], VoxelData::U8(vec![0; 210].into()))
             .unwrap()
             .with_spacing([0.7, 1.1, 1.3])
             .unwrap()
@@ -528,7 +528,7 @@ mod tests {
                 d[i] = 200;
             }
         }
-        let v = Volume::new([n, n, n], VoxelData::U8(d)).unwrap();
+        let v = Volume::new([n, n, n], VoxelData::U8(d.into())).unwrap();
         let tree = MinMaxOctree::build(&v, 4).unwrap();
         let leaf: Vec<bool> = tree.minmax.iter().map(|&(_, hi)| hi > 0.0).collect();
         let occ = Occupancy::from_leaves(&tree, leaf);

@@ -6,6 +6,7 @@
 //! scaled by the spacing; world space adds the direction matrix and the origin.
 
 use crate::math::{Mat3, Vec3};
+use crate::samples::Samples;
 use crate::VolcastError;
 
 /// The voxel types the engines read directly. Other input types are converted to one of
@@ -49,15 +50,34 @@ impl VoxelType {
 }
 
 /// Voxel values, x fastest, then y, then z.
+///
+/// Each variant holds [`Samples`], which dereference to a slice: owned (`Vec<T>`, build
+/// one with `VoxelData::U8(vec.into())` or by collecting an iterator) or borrowed from
+/// shared bytes such as a memory-mapped file ([`Samples::from_shared`]).
 #[derive(Debug, Clone, PartialEq)]
 pub enum VoxelData {
-    U8(Vec<u8>),
-    U16(Vec<u16>),
-    I16(Vec<i16>),
-    F32(Vec<f32>),
+    U8(Samples<u8>),
+    U16(Samples<u16>),
+    I16(Samples<i16>),
+    F32(Samples<f32>),
 }
 
 impl VoxelData {
+    /// Whether the voxels are borrowed from shared bytes (e.g. a memory-mapped file).
+    pub fn is_shared(&self) -> bool {
+        self.shared_by().is_some()
+    }
+
+    /// What holds shared voxels (e.g. "memory-mapped file"); `None` when they are owned.
+    pub fn shared_by(&self) -> Option<&str> {
+        match self {
+            VoxelData::U8(v) => v.shared_by(),
+            VoxelData::U16(v) => v.shared_by(),
+            VoxelData::I16(v) => v.shared_by(),
+            VoxelData::F32(v) => v.shared_by(),
+        }
+    }
+
     pub fn len(&self) -> usize {
         match self {
             VoxelData::U8(v) => v.len(),

@@ -144,7 +144,7 @@ fn one_voxel_thick_volumes_render_correctly() {
     for dims in [[1, 20, 17], [20, 1, 17], [19, 18, 1], [1, 1, 9], [1, 1, 1]] {
         let n = dims[0] * dims[1] * dims[2];
         let data: Vec<u8> = (0..n).map(|i| ((i * 37) % 251) as u8).collect();
-        let v = Arc::new(Volume::new(dims, VoxelData::U8(data)).unwrap());
+        let v = Arc::new(Volume::new(dims, VoxelData::U8(data.into())).unwrap());
         let scene = Scene::new(v.clone(), ramp_tf());
         for (az, el, ortho) in [
             (0.0, 0.0, false),
@@ -169,7 +169,7 @@ fn empty_and_opaque_volumes() {
     let dims = [24, 20, 16];
     let n = 24 * 20 * 16;
     // All zeros: fully transparent under a TF that is zero at 0 — nothing to traverse.
-    let empty = Arc::new(Volume::new(dims, VoxelData::U8(vec![0; n])).unwrap());
+    let empty = Arc::new(Volume::new(dims, VoxelData::U8(vec![0; n].into())).unwrap());
     let tf = TransferFunction::new(
         "t",
         Domain::Absolute,
@@ -187,7 +187,7 @@ fn empty_and_opaque_volumes() {
     assert_eq!(s.samples_evaluated, 0);
     assert_eq!(s.occupied_leaves, 0);
     // Fully opaque: every voxel 255, opacity 1 — every leaf occupied.
-    let full = Arc::new(Volume::new(dims, VoxelData::U8(vec![255; n])).unwrap());
+    let full = Arc::new(Volume::new(dims, VoxelData::U8(vec![255; n].into())).unwrap());
     let opaque =
         TransferFunction::new("o", Domain::Absolute, vec![[0.0, 0.2, 0.5, 0.9, 1.0]]).unwrap();
     for mode in [Mode::Dvr, Mode::Mip] {

@@ -19,7 +19,13 @@ fn paper(name: &str) -> Option<Volume> {
         .split('x')
         .map(|d| d.parse().unwrap())
         .collect();
-    Some(Volume::new([dims[0], dims[1], dims[2]], volcast::VoxelData::U8(bytes)).unwrap())
+    Some(
+        Volume::new(
+            [dims[0], dims[1], dims[2]],
+            volcast::VoxelData::U8(bytes.into()),
+        )
+        .unwrap(),
+    )
 }
 
 fn option_sets() -> Vec<RenderOptions> {

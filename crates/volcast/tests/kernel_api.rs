@@ -88,7 +88,7 @@ fn layouts_are_shareable_and_checked_against_their_volume() {
 #[test]
 fn brick_memory_follows_the_apron_arithmetic() {
     let n = 64;
-    let v = Arc::new(Volume::new([n, n, n], VoxelData::U8(vec![0; n * n * n])).unwrap());
+    let v = Arc::new(Volume::new([n, n, n], VoxelData::U8(vec![0; n * n * n].into())).unwrap());
     let raw = v.size_bytes() as f64;
     for (b, side) in [(16usize, 17usize), (32, 33)] {
         let l = VolumeLayout::bricked(v.clone(), b).unwrap();

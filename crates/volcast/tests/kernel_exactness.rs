@@ -210,7 +210,7 @@ fn paper_datasets_match_the_reference_at_64() {
             eprintln!("skipping {}: unreadable", path.display());
             continue;
         };
-        let v = Volume::new(dims, VoxelData::U8(bytes)).unwrap();
+        let v = Volume::new(dims, VoxelData::U8(bytes.into())).unwrap();
         let mut s = Scene::new(Arc::new(v), presets::preset(tf).unwrap());
         s.lighting = (i % 2 == 1).then(Lighting::default);
         let cam = Camera::orbit(

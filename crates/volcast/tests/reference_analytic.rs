@@ -54,7 +54,7 @@ fn ball(n: usize, spacing: [f64; 3], r: f64) -> (Volume, Vec3) {
             }
         }
     }
-    let v = Volume::new([n, n, n], VoxelData::F32(data))
+    let v = Volume::new([n, n, n], VoxelData::F32(data.into()))
         .unwrap()
         .with_spacing(spacing)
         .unwrap();
@@ -150,7 +150,7 @@ fn constant_box_gives_the_discrete_product_exactly() {
     let (nx, ny, nz) = (10, 12, 7);
     let spacing = [1.0, 1.0, 2.0];
     let volume = Arc::new(
-        Volume::new([nx, ny, nz], VoxelData::U8(vec![200; nx * ny * nz]))
+        Volume::new([nx, ny, nz], VoxelData::U8(vec![200; nx * ny * nz].into()))
             .unwrap()
             .with_spacing(spacing)
             .unwrap(),
@@ -194,7 +194,7 @@ fn mip_finds_the_maximum_along_the_ray() {
     let n = 9;
     let mut data = vec![10u8; n * n * n];
     data[4 + n * (4 + n * 4)] = 250;
-    let volume = Arc::new(Volume::new([n, n, n], VoxelData::U8(data)).unwrap());
+    let volume = Arc::new(Volume::new([n, n, n], VoxelData::U8(data.into())).unwrap());
     let tf = TransferFunction::new(
         "ramp",
         Domain::Absolute,

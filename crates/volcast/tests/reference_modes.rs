@@ -37,7 +37,7 @@ fn u8_volume(dims: [usize; 3], f: impl Fn(usize, usize, usize) -> u8) -> Arc<Vol
             }
         }
     }
-    Arc::new(Volume::new(dims, VoxelData::U8(d)).unwrap())
+    Arc::new(Volume::new(dims, VoxelData::U8(d.into())).unwrap())
 }
 
 /// An orthographic camera along +y whose pixel (i, k) looks down voxel column (i, ·, k)
@@ -150,7 +150,7 @@ fn isosurface_of_a_ball_is_lit_as_its_normals_say() {
             }
         }
     }
-    let v = Arc::new(Volume::new([n, n, n], VoxelData::F32(d)).unwrap());
+    let v = Arc::new(Volume::new([n, n, n], VoxelData::F32(d.into())).unwrap());
     let tf = TransferFunction::new(
         "orange",
         Domain::Absolute,

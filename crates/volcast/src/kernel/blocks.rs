@@ -85,7 +85,7 @@ mod tests {
                 }
             }
         }
-        Volume::new(dims, VoxelData::U8(d)).unwrap()
+        Volume::new(dims, VoxelData::U8(d.into())).unwrap()
     }
 
     #[test]

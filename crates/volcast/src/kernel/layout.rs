@@ -181,10 +181,10 @@ impl VolumeLayout {
             )));
         }
         let data = match volume.data() {
-            VoxelData::U8(d) => VoxelData::U8(brick_copy(d, dims, b)),
-            VoxelData::U16(d) => VoxelData::U16(brick_copy(d, dims, b)),
-            VoxelData::I16(d) => VoxelData::I16(brick_copy(d, dims, b)),
-            VoxelData::F32(d) => VoxelData::F32(brick_copy(d, dims, b)),
+            VoxelData::U8(d) => VoxelData::U8(brick_copy(d, dims, b).into()),
+            VoxelData::U16(d) => VoxelData::U16(brick_copy(d, dims, b).into()),
+            VoxelData::I16(d) => VoxelData::I16(brick_copy(d, dims, b).into()),
+            VoxelData::F32(d) => VoxelData::F32(brick_copy(d, dims, b).into()),
         };
         let tables = [
             axis_table(dims[0], b, bvol, 1),

@@ -85,7 +85,7 @@ pub fn datasets(paper: bool) -> Vec<Dataset> {
             eprintln!("SKIP {}: cannot read it", path.display());
             continue;
         };
-        let v = Volume::new(dims, VoxelData::U8(bytes)).expect("paper dataset size");
+        let v = Volume::new(dims, VoxelData::U8(bytes.into())).expect("paper dataset size");
         out.push(Dataset {
             name: tf.into(),
             volume: Arc::new(v),
