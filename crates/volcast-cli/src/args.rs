@@ -24,6 +24,10 @@ pub struct VolumeArgs {
     /// Which DICOM series to read from a folder holding several (number or UID).
     #[arg(long)]
     pub series: Option<String>,
+    /// Read uncompressed raw, NRRD and MetaImage data into memory instead of memory-mapping
+    /// the file (use when the file may change while volcast runs).
+    #[arg(long)]
+    pub no_mmap: bool,
 }
 
 fn parse_triple<T: std::str::FromStr>(flag: &str, s: &str) -> Result<[T; 3]> {
@@ -74,6 +78,7 @@ impl VolumeArgs {
             voxel_type,
             spacing,
             series: self.series.clone(),
+            no_mmap: self.no_mmap,
             ..LoadOptions::default()
         })
     }

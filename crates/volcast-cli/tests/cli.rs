@@ -101,6 +101,63 @@ fn info_reports_the_engine_dataset() {
     assert!(text.contains(&format!("range      {lo} .. {hi}")), "{text}");
 }
 
+#[test]
+fn raw_files_are_memory_mapped_unless_told_not_to() {
+    let dir = tempfile::tempdir().unwrap();
+    let raw = dir.path().join("ramp_16x8x4_uint8.raw");
+    std::fs::write(
+        &raw,
+        (0..512u32).map(|i| (i % 256) as u8).collect::<Vec<u8>>(),
+    )
+    .unwrap();
+    let info = |extra: &[&str]| {
+        let mut args = vec!["info", raw.to_str().unwrap()];
+        args.extend_from_slice(extra);
+        let out = volcast(&args, dir.path());
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        String::from_utf8_lossy(&out.stdout).to_string()
+    };
+    let mapped = info(&[]);
+    let read = info(&["--no-mmap"]);
+    if cfg!(target_endian = "little") {
+        assert!(mapped.contains("note       memory-mapped"), "{mapped}");
+    }
+    assert!(!read.contains("memory-mapped"), "{read}");
+    // Apart from that note the two reports agree, and so do the renders.
+    let strip = |t: &str| {
+        t.lines()
+            .filter(|l| !l.contains("memory-mapped"))
+            .collect::<Vec<_>>()
+            .join("\n")
+    };
+    assert_eq!(strip(&mapped), strip(&read));
+    for (flag, png) in [(None, "m.png"), (Some("--no-mmap"), "r.png")] {
+        let mut args = vec![
+            "render",
+            raw.to_str().unwrap(),
+            "--size",
+            "40x32",
+            "-o",
+            png,
+        ];
+        args.extend(flag);
+        let out = volcast(&args, dir.path());
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    assert_eq!(
+        png_pixels(&dir.path().join("m.png")),
+        png_pixels(&dir.path().join("r.png"))
+    );
+}
+
 /// Runs a failing command: exit code 2, a message containing `needle`, no output file.
 fn fails_cleanly(args: &[&str], needle: &str) {
     let dir = tempfile::tempdir().unwrap();

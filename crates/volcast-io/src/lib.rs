@@ -6,6 +6,7 @@ pub mod error;
 pub mod fetch;
 pub mod format;
 pub mod metaimage;
+pub mod mmap;
 pub mod nifti;
 pub mod npy;
 pub mod nrrd;
@@ -32,6 +33,9 @@ pub struct LoadOptions {
     pub spacing: Option<[f64; 3]>,
     /// Which DICOM series to read from a folder holding several (1-based number or UID).
     pub series: Option<String>,
+    /// Read uncompressed voxels into memory instead of memory-mapping the file (see
+    /// [`mmap`] for when files are mapped, and why a mapped file must not change).
+    pub no_mmap: bool,
 }
 
 /// A loaded volume and what was learnt on the way.

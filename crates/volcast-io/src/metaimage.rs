@@ -9,6 +9,7 @@ use crate::format::{
     self, inflate_exact, os_error, parse_dim, parse_numbers, slice_exact, Geometry, Layout,
     SampleType, VolumeFormat,
 };
+use crate::mmap;
 use crate::nrrd::has_ext;
 use crate::{IoError, LoadOptions, Loaded};
 
@@ -239,6 +240,25 @@ pub fn from_bytes(path: &Path, bytes: &[u8], options: &LoadOptions) -> Result<Lo
         })?;
         if meta.len() > format::MAX_FILE {
             return Err(IoError::invalid(&dp, "MetaImage data file is too large"));
+        }
+        // Uncompressed samples in the engines' type and the host's byte order: map the data
+        // file (falls through to reading it, and to its size checks, when that is not safe).
+        if !compressed && header_size >= -1 {
+            let offset = (header_size >= 0).then_some(header_size as u64);
+            if let Some(data) = mmap::map_data_file(&dp, offset, want, &layout, options) {
+                notes.push(mmap::NOTE.to_string());
+                return format::build_volume(
+                    path,
+                    layout.dims,
+                    data,
+                    geometry,
+                    "MetaImage (.mhd + data file)",
+                    &orientation,
+                    ty.name(),
+                    notes,
+                    options,
+                );
+            }
         }
         owned = std::fs::read(&dp).map_err(|e| os_error(&dp, e))?;
         (&owned[..], dp, "MetaImage data file")

@@ -8,6 +8,7 @@ use crate::format::{
     self, inflate_exact, os_error, parse_dim, parse_numbers, ras_to_lps, slice_exact, Geometry,
     Layout, SampleType, VolumeFormat,
 };
+use crate::mmap;
 use crate::{IoError, LoadOptions, Loaded};
 
 pub struct Nrrd;
@@ -283,6 +284,32 @@ pub fn from_bytes(path: &Path, bytes: &[u8], options: &LoadOptions) -> Result<Lo
             })?;
             if meta.len() > format::MAX_FILE {
                 return Err(IoError::invalid(&dp, "NRRD data file is too large"));
+            }
+            // Raw samples in the engines' type and the host's byte order: map the data file
+            // (falls through to reading it, and to its size checks, when that is not safe).
+            if encoding == "raw" && get("line skip").is_none() {
+                let offset = match get("byte skip").map(str::parse::<i64>) {
+                    None => Some(Some(0)),
+                    Some(Ok(-1)) => Some(None),
+                    Some(Ok(s)) if s >= 0 => Some(Some(s as u64)),
+                    Some(_) => None,
+                };
+                if let Some(data) =
+                    offset.and_then(|o| mmap::map_data_file(&dp, o, want, &layout, options))
+                {
+                    notes.push(mmap::NOTE.to_string());
+                    return format::build_volume(
+                        path,
+                        layout.dims,
+                        data,
+                        geometry,
+                        "NRRD (raw)",
+                        &orientation,
+                        ty.name(),
+                        notes,
+                        options,
+                    );
+                }
             }
             owned = std::fs::read(&dp).map_err(|e| os_error(&dp, e))?;
             (&owned[..], dp)

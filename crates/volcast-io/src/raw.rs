@@ -1,5 +1,7 @@
 //! Headerless raw volumes: `name_XxYxZ_type.raw` (Open SciVis naming) gives dims and type;
 //! flags override; `.raw.gz` is decompressed on the fly. Little-endian, x fastest.
+//! An uncompressed file of uint8, uint16, int16 or float32 on a little-endian host is
+//! memory-mapped rather than read (see [`crate::mmap`] for when, and its caveat).
 
 use std::fs::File;
 use std::io::Read;
@@ -8,6 +10,7 @@ use std::path::Path;
 use volcast::{VoxelData, VoxelType};
 
 use crate::format::{self, Geometry, Layout, SampleType};
+use crate::mmap;
 use crate::{IoError, LoadOptions, Loaded};
 
 /// Parses the sample-type names of Open SciVis file names and of the command line.
@@ -94,6 +97,13 @@ pub fn load_raw(path: &Path, options: &LoadOptions) -> Result<Loaded, IoError> {
     };
     let want = layout.byte_len(path)?;
     let gz = name.ends_with(".gz");
+    let orientation = "none in the file (identity)";
+    let fmt = match (gz, inferred.is_some() && options.dims.is_none()) {
+        (true, true) => "raw (gzip, Open SciVis name)",
+        (true, false) => "raw (gzip)",
+        (false, true) => "raw (Open SciVis name)",
+        (false, false) => "raw",
+    };
     let file = File::open(path).map_err(|e| format::os_error(path, e))?;
     let len = file.metadata().map_err(|e| IoError::os(path, e))?.len();
     let bytes = if gz {
@@ -108,6 +118,21 @@ pub fn load_raw(path: &Path, options: &LoadOptions) -> Result<Loaded, IoError> {
         if len != want {
             return Err(size_mismatch(path, dims, ty.name(), want, len));
         }
+        // Uncompressed, in the engines' type and little-endian on a little-endian host: the
+        // file's pages are the voxels (see `mmap` for the caveat).
+        if let Some(data) = mmap::map_voxels(&file, len, 0, want, &layout, options) {
+            return format::build_volume(
+                path,
+                dims,
+                data,
+                Geometry::default(),
+                fmt,
+                orientation,
+                ty.name(),
+                vec![mmap::NOTE.to_string()],
+                options,
+            );
+        }
         let mut buf = Vec::with_capacity(want as usize);
         file.take(want)
             .read_to_end(&mut buf)
@@ -116,13 +141,6 @@ pub fn load_raw(path: &Path, options: &LoadOptions) -> Result<Loaded, IoError> {
             return Err(size_mismatch(path, dims, ty.name(), want, buf.len() as u64));
         }
         buf
-    };
-    let orientation = "none in the file (identity)";
-    let fmt = match (gz, inferred.is_some() && options.dims.is_none()) {
-        (true, true) => "raw (gzip, Open SciVis name)",
-        (true, false) => "raw (gzip)",
-        (false, true) => "raw (Open SciVis name)",
-        (false, false) => "raw",
     };
     format::finish(
         path,
