@@ -62,8 +62,20 @@ put("inflate", "gzip", struct.pack("<I", len(vals)) + gzip.compress(vals))
 # transfer functions
 put("transfer_function", "paraview.json", b'[{"Name":"x","RGBPoints":[0,0,0,0,50,1,0,0,200,1,1,1],"Points":[0,0,0.5,0,200,1,0.5,0]}]')
 put("transfer_function", "own.json", b'{"name":"x","domain":"relative","points":[[0,0,0,0,0],[1,1,1,1,1]]}')
+# zip: small archives of the DICOM regression files, deflated and stored, with a folder.
+def zipped(members, method):
+    import io, zipfile
+    b = io.BytesIO()
+    with zipfile.ZipFile(b, "w", method) as z:
+        for name, data in members:
+            z.writestr(zipfile.ZipInfo(name, (2024, 1, 1, 0, 0, 0)), data, method)
+    return b.getvalue()
+import zipfile as _zf
+_dcm = sorted((root / "tests" / "malformed").glob("*.dcm"))[:2]
+for method, tag in [(_zf.ZIP_DEFLATED, "deflated"), (_zf.ZIP_STORED, "stored")]:
+    put("zip", f"{tag}.zip", zipped([("data/", b"")] + [("data/" + f.name, f.read_bytes()[:4096]) for f in _dcm], method))
 # Regression cases, by extension.
-ext = {".nrrd": "nrrd", ".nhdr": "nrrd", ".nii": "nifti", ".gz": "nifti", ".mha": "metaimage", ".vti": "vti", ".npy": "npy", ".tif": "tiff", ".dcm": "dicom"}
+ext = {".zip": "zip", ".nrrd": "nrrd", ".nhdr": "nrrd", ".nii": "nifti", ".gz": "nifti", ".mha": "metaimage", ".vti": "vti", ".npy": "npy", ".tif": "tiff", ".dcm": "dicom"}
 for f in sorted((root / "tests" / "malformed").iterdir()):
     t = ext.get(f.suffix)
     if t:

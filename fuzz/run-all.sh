@@ -7,7 +7,7 @@ secs=${1:-25}
 cd "$(dirname "$0")"
 [ "${NO_BUILD:-0}" = 1 ] || cargo +nightly fuzz build -O || exit 1
 bin=${CARGO_TARGET_DIR:-target}/x86_64-unknown-linux-gnu/release
-for t in nrrd nifti metaimage vti npy dicom tiff inflate transfer_function; do
+for t in nrrd nifti metaimage vti npy dicom tiff inflate transfer_function zip; do
   mkdir -p corpus/$t artifacts/$t
   "$bin/$t" "corpus/$t" -max_total_time="$secs" -max_len=16384 \
     -rss_limit_mb=2048 -malloc_limit_mb=1024 -print_final_stats=1 \

@@ -158,6 +158,43 @@ fn raw_files_are_memory_mapped_unless_told_not_to() {
     );
 }
 
+#[test]
+fn info_and_render_open_a_zipped_dicom_series() {
+    let Some(data) = shared_data() else { return };
+    let zip = data.join("formats/dicom-small/DICOM_Stack__data.zip");
+    if !zip.exists() {
+        eprintln!("skipping: {} is absent", zip.display());
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let out = volcast(&["info", zip.to_str().unwrap()], dir.path());
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("512x512x3"), "{text}");
+    assert!(text.contains("zip archive"), "{text}");
+    let out = volcast(
+        &[
+            "render",
+            zip.to_str().unwrap(),
+            "--size",
+            "48x48",
+            "-o",
+            "z.png",
+        ],
+        dir.path(),
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(dir.path().join("z.png").exists());
+}
+
 /// Runs a failing command: exit code 2, a message containing `needle`, no output file.
 fn fails_cleanly(args: &[&str], needle: &str) {
     let dir = tempfile::tempdir().unwrap();

@@ -34,7 +34,7 @@ pub fn is_dicom_head(head: &[u8]) -> bool {
 }
 
 /// One image (or multi-frame image) of a series.
-struct Slice {
+pub(crate) struct Slice {
     path: PathBuf,
     series: String,
     description: String,
@@ -447,13 +447,25 @@ fn header(
 
 /// Reads one DICOM file held in memory (with or without the 128-byte preamble).
 pub fn from_bytes(path: &Path, bytes: &[u8], options: &LoadOptions) -> Result<Loaded, IoError> {
+    let s = parse_image(path, bytes)?;
+    assemble(path, vec![s], 0, vec![], options)
+}
+
+/// Parses one DICOM image held in memory (with or without the 128-byte preamble); `path`
+/// names it in errors. [`assemble`] stacks such images into a series.
+pub(crate) fn parse_image(path: &Path, bytes: &[u8]) -> Result<Slice, IoError> {
     let body = if is_dicom_head(bytes) {
         &bytes[128..]
     } else {
         bytes
     };
-    let s = parse(path, body)?;
-    assemble(path, vec![s], 0, options)
+    parse(path, body)
+}
+
+/// Whether a parse error says the object holds no image (a DICOMDIR, a report): such
+/// objects are skipped among the images of a series.
+pub(crate) fn is_not_an_image(e: &IoError) -> bool {
+    e.to_string().contains("no PixelData")
 }
 
 /// Reads the DICOM files among `files` as one series (`label` names it in errors).
@@ -480,7 +492,7 @@ pub fn from_files(
         match read_slice(f) {
             Ok(s) => slices.push(s),
             // A non-image object (a DICOMDIR, a report) among the images is skipped.
-            Err(e) if files.len() > 1 && e.to_string().contains("no PixelData") => skipped += 1,
+            Err(e) if files.len() > 1 && is_not_an_image(&e) => skipped += 1,
             Err(e) => return Err(e),
         }
     }
@@ -490,7 +502,7 @@ pub fn from_files(
             format!("holds no DICOM images ({} files looked at)", files.len()),
         ));
     }
-    assemble(label, slices, skipped, options)
+    assemble(label, slices, skipped, vec![], options)
 }
 
 fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
@@ -504,13 +516,15 @@ fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 }
 
-fn assemble(
+/// Groups, sorts and stacks parsed images into one volume (see the module doc); `label`
+/// names the folder, list or archive in errors, `notes` start the volume's notes.
+pub(crate) fn assemble(
     label: &Path,
     slices: Vec<Slice>,
     skipped: usize,
+    mut notes: Vec<String>,
     options: &LoadOptions,
 ) -> Result<Loaded, IoError> {
-    let mut notes = Vec::new();
     if skipped > 0 {
         notes.push(format!(
             "{skipped} files that are not DICOM images were skipped"

@@ -15,6 +15,7 @@ pub mod raw;
 pub mod tf_file;
 pub mod tiff_stack;
 pub mod vti;
+pub mod zipped;
 
 use std::path::{Path, PathBuf};
 
@@ -81,7 +82,7 @@ pub fn load(spec: &str, options: &LoadOptions) -> Result<Loaded, IoError> {
 }
 
 /// Every volume reader, in the order they are asked whether they claim a file.
-pub fn formats() -> [&'static dyn format::VolumeFormat; 7] {
+pub fn formats() -> [&'static dyn format::VolumeFormat; 8] {
     [
         &nifti::Nifti,
         &nrrd::Nrrd,
@@ -90,6 +91,7 @@ pub fn formats() -> [&'static dyn format::VolumeFormat; 7] {
         &npy::Npy,
         &dicom::Dicom,
         &tiff_stack::Tiff,
+        &zipped::Zip,
     ]
 }
 
@@ -136,7 +138,7 @@ pub fn load_path(path: &Path, options: &LoadOptions) -> Result<Loaded, IoError> 
     }
     Err(IoError::invalid(
         path,
-        "unknown volume format: expected .raw (with dims in the name or --dims), .nrrd/.nhdr, .nii/.nii.gz, .mha/.mhd, .vti, .npy, .tif, .dcm or a folder of DICOM or TIFF slices",
+        "unknown volume format: expected .raw (with dims in the name or --dims), .nrrd/.nhdr, .nii/.nii.gz, .mha/.mhd, .vti, .npy, .tif, .dcm, a .zip of DICOM images or a folder of DICOM or TIFF slices",
     ))
 }
 

@@ -58,6 +58,41 @@ fn specific_problems_are_named() {
     assert!(err("gzip-ends-early_8x8x8_uint8.raw.gz").contains("ends early"));
     assert!(err("bad-block-count.vti").contains("blocks"));
     assert!(err("truncated-block.vti").contains("truncated"));
+    // Zip archives (made by tests/make-malformed-zips.py); member errors name the member.
+    assert!(err("truncated.zip").contains("not a readable zip archive"));
+    let e = err("no-dicom.zip");
+    assert!(
+        e.contains("no-dicom.zip/data/README.txt") && e.contains("not a DICOM file"),
+        "{e}"
+    );
+    let e = err("corrupt-dicom-member.zip");
+    assert!(
+        e.contains("corrupt-dicom-member.zip/data/1.dcm") && e.contains("remain"),
+        "{e}"
+    );
+    let e = err("encrypted-member.zip");
+    assert!(
+        e.contains("encrypted-member.zip/data/1.dcm") && e.contains("encrypted"),
+        "{e}"
+    );
+    let e = err("zip-bomb-claim.zip");
+    assert!(
+        e.contains("zip-bomb-claim.zip/data/1.dcm") && e.contains("cannot hold"),
+        "{e}"
+    );
+}
+
+#[test]
+fn fuzz_found_zip_compressed_size_is_checked_against_the_archive() {
+    // Found by the `zip` fuzz target: a member claiming ~4 GB of compressed data (so its
+    // 1 GB uncompressed size passed the deflate-ratio check) in a 296-byte archive made
+    // the reader reserve 1 GB. Compressed sizes are now checked against the archive.
+    let f = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../tests/malformed/fuzz-zip-huge-compressed-size.zip");
+    let e = load(f.to_str().unwrap(), &LoadOptions::default())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("the archive is only 296 bytes"), "{e}");
 }
 
 #[test]

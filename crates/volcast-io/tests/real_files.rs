@@ -224,3 +224,49 @@ fn dicom_single_slice() {
     assert_eq!(l.volume.dims()[2], 1);
     println!("{:?} {} {:?}", l.volume.dims(), l.format, l.notes);
 }
+
+#[test]
+fn zipped_dicom_stack_equals_its_members_unpacked() {
+    let Some(z) = real("formats/dicom-small/DICOM_Stack__data.zip") else {
+        return;
+    };
+    let l = load(z.to_str().unwrap(), &LoadOptions::default()).unwrap_or_else(|e| panic!("{e}"));
+    let [x, y, n] = l.volume.dims();
+    assert_eq!(n, 3, "three slices");
+    assert!(x > 1 && y > 1);
+    assert!(
+        l.format.contains("DICOM") && l.format.contains("zip"),
+        "{}",
+        l.format
+    );
+    assert!(l.volume.spacing().iter().all(|s| *s > 0.0 && *s < 20.0));
+    println!(
+        "{} | {:?} | spacing {:?} | {:?}",
+        l.format,
+        l.volume.dims(),
+        l.volume.spacing(),
+        l.notes
+    );
+    // Unpack the members with the zip crate and read the folder: the same volume.
+    let tmp = tempfile::tempdir().unwrap();
+    let mut archive = zip::ZipArchive::new(std::fs::File::open(&z).unwrap()).unwrap();
+    let mut members = 0;
+    for i in 0..archive.len() {
+        let mut f = archive.by_index(i).unwrap();
+        if f.is_dir() {
+            continue;
+        }
+        let name = f.name().unwrap().replace('/', "_");
+        let mut out = std::fs::File::create(tmp.path().join(name)).unwrap();
+        std::io::copy(&mut f, &mut out).unwrap();
+        members += 1;
+    }
+    assert_eq!(members, 3);
+    let d = load(tmp.path().to_str().unwrap(), &LoadOptions::default()).unwrap();
+    assert_eq!(l.volume.dims(), d.volume.dims());
+    assert_eq!(l.volume.spacing(), d.volume.spacing());
+    assert_eq!(l.volume.origin(), d.volume.origin());
+    assert_eq!(l.volume.direction(), d.volume.direction());
+    assert_eq!(l.volume.data(), d.volume.data());
+    assert_eq!(l.stored_type, d.stored_type);
+}
