@@ -54,6 +54,8 @@ def test_defaults_match_cli_defaults(cli, tmp_path):
         (dict(background="white", early_termination=None, k=4, tile_size=8),
          ["--background", "white", "--early-termination", "off", "--k", 4, "--tile-size", 8]),
         (dict(background=None), ["--background", "transparent"]),
+        (dict(block_mask=False, refine=True, prefetch=True),
+         ["--block-mask", "off", "--refine", "on", "--prefetch", "on"]),
     ],
 )
 def test_options_match_cli(cli, tmp_path, kwargs, flags):
