@@ -254,11 +254,22 @@ pub fn run(config: &ScaleConfig, progress: &mut dyn FnMut(&str)) -> Result<Scale
             }
             let peak = system::peak_rss_bytes();
             let leaf = slot.variant.options.leaf_size;
+            // The octree's leaf ranges, plus the block mask's 4³ ranges and bits when the
+            // engine uses them.
             let octree_bytes = {
                 let mut r = volcast::Renderer::new();
-                r.octree(&scene.volume, leaf)
-                    .map(|t| (t.minmax.len() * std::mem::size_of::<(f32, f32)>()) as u64)
-                    .unwrap_or(0)
+                let mut b = r
+                    .octree(&scene.volume, leaf)
+                    .map(|t| t.minmax.bytes() as u64)
+                    .unwrap_or(0);
+                if slot.variant.options.block_mask && engine != EngineKind::Reference {
+                    let block = volcast::kernel::blocks::BLOCK_SIZE;
+                    b += r
+                        .octree(&scene.volume, block)
+                        .map(|t| (t.minmax.bytes() + t.minmax.len().div_ceil(32) * 4) as u64)
+                        .unwrap_or(0);
+                }
+                b
             };
             drop(slot);
             let layout_extra_bytes =

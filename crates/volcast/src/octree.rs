@@ -37,7 +37,57 @@ pub struct MinMaxOctree {
     pub depth: u32,
     /// Per real leaf, x fastest: (min, max) of the voxels its samples read. A leaf with a
     /// non-finite voxel gets (−∞, +∞), so it is never skipped.
-    pub minmax: Vec<(f32, f32)>,
+    pub minmax: LeafRanges,
+}
+
+/// The leaves' min–max: 16 bits a value for 8- and 16-bit volumes (exact there), f32
+/// otherwise — half the memory for the common types (the 4³ block mask's ranges are
+/// 6 % of an 8-bit volume instead of 12.5 %).
+#[derive(Debug, Clone, PartialEq)]
+pub enum LeafRanges {
+    /// `value = key − offset` (offset 32768 for int16, 0 for unsigned types).
+    Narrow {
+        offset: f32,
+        keys: Vec<[u16; 2]>,
+    },
+    Wide(Vec<(f32, f32)>),
+}
+
+impl LeafRanges {
+    pub fn len(&self) -> usize {
+        match self {
+            LeafRanges::Narrow { keys, .. } => keys.len(),
+            LeafRanges::Wide(v) => v.len(),
+        }
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// (min, max) of leaf `i`.
+    #[inline]
+    pub fn get(&self, i: usize) -> (f32, f32) {
+        match self {
+            LeafRanges::Narrow { offset, keys } => {
+                let [a, b] = keys[i];
+                (a as f32 - offset, b as f32 - offset)
+            }
+            LeafRanges::Wide(v) => v[i],
+        }
+    }
+
+    pub fn iter(&self) -> impl Iterator<Item = (f32, f32)> + '_ {
+        (0..self.len()).map(|i| self.get(i))
+    }
+
+    /// Bytes held.
+    pub fn bytes(&self) -> usize {
+        match self {
+            LeafRanges::Narrow { keys, .. } => keys.len() * 4,
+            LeafRanges::Wide(v) => v.len() * 8,
+        }
+    }
 }
 
 impl MinMaxOctree {
@@ -55,13 +105,33 @@ impl MinMaxOctree {
         let grid = need.next_power_of_two();
         let depth = grid.trailing_zeros();
         let count = leaves[0] * leaves[1] * leaves[2];
-        let mut minmax = vec![(f32::INFINITY, f32::NEG_INFINITY); count];
-        match volume.data() {
-            VoxelData::U8(d) => fill(d, dims, s, leaves, &mut minmax),
-            VoxelData::U16(d) => fill(d, dims, s, leaves, &mut minmax),
-            VoxelData::I16(d) => fill(d, dims, s, leaves, &mut minmax),
-            VoxelData::F32(d) => fill(d, dims, s, leaves, &mut minmax),
-        }
+        let mut wide = vec![(f32::INFINITY, f32::NEG_INFINITY); count];
+        let narrow = |wide: Vec<(f32, f32)>, offset: f32| LeafRanges::Narrow {
+            offset,
+            // Every real leaf holds at least one voxel, and 8/16-bit values are finite.
+            keys: wide
+                .iter()
+                .map(|(lo, hi)| [(lo + offset) as u16, (hi + offset) as u16])
+                .collect(),
+        };
+        let minmax = match volume.data() {
+            VoxelData::U8(d) => {
+                fill(d, dims, s, leaves, &mut wide);
+                narrow(wide, 0.0)
+            }
+            VoxelData::U16(d) => {
+                fill(d, dims, s, leaves, &mut wide);
+                narrow(wide, 0.0)
+            }
+            VoxelData::I16(d) => {
+                fill(d, dims, s, leaves, &mut wide);
+                narrow(wide, 32768.0)
+            }
+            VoxelData::F32(d) => {
+                fill(d, dims, s, leaves, &mut wide);
+                LeafRanges::Wide(wide)
+            }
+        };
         Ok(MinMaxOctree {
             leaf_size,
             dims,
@@ -241,13 +311,13 @@ impl Occupancy {
             (Emptiness::RawBelow(t), _) => tree
                 .minmax
                 .iter()
-                .map(|&(_, hi)| hi as f64 >= t as f64)
+                .map(|(_, hi)| hi as f64 >= t as f64)
                 .collect(),
             (Emptiness::Opacity, Mode::Dvr) => {
                 let p = OpacityPrefix::new(table.entries.iter().map(|e| e[3]), table.lo, table.hi);
                 tree.minmax
                     .iter()
-                    .map(|&(lo, hi)| p.any_opaque(lo as f64, hi as f64))
+                    .map(|(lo, hi)| p.any_opaque(lo as f64, hi as f64))
                     .collect()
             }
             (Emptiness::Opacity, Mode::Mip) => {
@@ -255,7 +325,7 @@ impl Occupancy {
                 let p = OpacityPrefix::new(b.entries.iter().map(|e| e[3]), b.lo, b.hi);
                 tree.minmax
                     .iter()
-                    .map(|&(lo, hi)| lo <= hi && p.any_opaque(f64::NEG_INFINITY, hi as f64))
+                    .map(|(lo, hi)| lo <= hi && p.any_opaque(f64::NEG_INFINITY, hi as f64))
                     .collect()
             }
             // MinIP mirrors MIP: a leaf whose minimum lies above every value with
@@ -265,7 +335,7 @@ impl Occupancy {
                 let p = OpacityPrefix::new(b.entries.iter().map(|e| e[3]), b.lo, b.hi);
                 tree.minmax
                     .iter()
-                    .map(|&(lo, hi)| lo <= hi && p.any_opaque(lo as f64, f64::INFINITY))
+                    .map(|(lo, hi)| lo <= hi && p.any_opaque(lo as f64, f64::INFINITY))
                     .collect()
             }
             // Every sample enters the mean: nothing is empty.
@@ -275,7 +345,7 @@ impl Occupancy {
             (Emptiness::Opacity, Mode::Isosurface { value }) => tree
                 .minmax
                 .iter()
-                .map(|&(lo, hi)| lo <= hi && hi as f64 >= value)
+                .map(|(lo, hi)| lo <= hi && hi as f64 >= value)
                 .collect(),
         };
         Occupancy::from_leaves(tree, leaf)
@@ -370,6 +440,41 @@ mod tests {
     use super::*;
     use crate::transfer::{Domain, TransferFunction};
 
+    #[test]
+    fn narrow_ranges_are_exact_at_the_type_limits() {
+        // 16-bit extremes survive the 16-bit keys; float volumes keep f32 pairs.
+        let dims = [5, 1, 1];
+        let cases: [(VoxelData, (f32, f32), (f32, f32), bool); 3] = [
+            (
+                VoxelData::I16(vec![-32768, -5, 0, 7, 32767].into()),
+                (-32768.0, 0.0),
+                (0.0, 32767.0),
+                true,
+            ),
+            (
+                VoxelData::U16(vec![0, 9, 65535, 3, 1].into()),
+                (0.0, 65535.0),
+                (1.0, 65535.0),
+                true,
+            ),
+            (
+                VoxelData::F32(vec![-0.25, 1e30, 2.0, 3.0, 4.5].into()),
+                (-0.25, 2.0),
+                (2.0, 4.5),
+                false,
+            ),
+        ];
+        for (data, first, second, narrow) in cases {
+            let v = Volume::new(dims, data).unwrap();
+            let t = MinMaxOctree::build(&v, 2).unwrap();
+            assert_eq!(t.minmax.len(), 2);
+            assert_eq!(matches!(t.minmax, LeafRanges::Narrow { .. }), narrow);
+            assert_eq!(t.minmax.get(0).0, first.0);
+            assert_eq!(t.minmax.get(1), second);
+            assert_eq!(t.minmax.bytes(), if narrow { 8 } else { 16 });
+        }
+    }
+
     fn ramp_volume() -> Volume {
         // 17 voxels along x: value = x; 2 along y and z.
         let dims = [17, 2, 2];
@@ -388,8 +493,8 @@ mod tests {
         let t = MinMaxOctree::build(&v, 8).unwrap();
         assert_eq!(t.leaves, [2, 1, 1]);
         // Leaf 0 reads voxels 0..=8, leaf 1 reads 8..=16.
-        assert_eq!(t.minmax[0], (0.0, 80.0));
-        assert_eq!(t.minmax[1], (80.0, 160.0));
+        assert_eq!(t.minmax.get(0), (0.0, 80.0));
+        assert_eq!(t.minmax.get(1), (80.0, 160.0));
         assert!(t.grid >= 4 && t.grid.is_power_of_two());
     }
 

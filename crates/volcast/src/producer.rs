@@ -530,7 +530,7 @@ mod tests {
         }
         let v = Volume::new([n, n, n], VoxelData::U8(d.into())).unwrap();
         let tree = MinMaxOctree::build(&v, 4).unwrap();
-        let leaf: Vec<bool> = tree.minmax.iter().map(|&(_, hi)| hi > 0.0).collect();
+        let leaf: Vec<bool> = tree.minmax.iter().map(|(_, hi)| hi > 0.0).collect();
         let occ = Occupancy::from_leaves(&tree, leaf);
         for (az, el, ortho) in [
             (10.0, 20.0, false),
