@@ -444,7 +444,7 @@ mod tests {
     fn narrow_ranges_are_exact_at_the_type_limits() {
         // 16-bit extremes survive the 16-bit keys; float volumes keep f32 pairs.
         let dims = [5, 1, 1];
-        let cases: [(VoxelData, (f32, f32), (f32, f32), bool); 3] = [
+        let cases = [
             (
                 VoxelData::I16(vec![-32768, -5, 0, 7, 32767].into()),
                 (-32768.0, 0.0),
