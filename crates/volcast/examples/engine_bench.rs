@@ -289,6 +289,23 @@ fn configs(threads: usize) -> Vec<(&'static str, RenderOptions)> {
     ]
 }
 
+/// The next seeded random view (SplitMix64: azimuth uniform, elevation in ±80°), 256².
+fn next_view(seed: &mut u64, v: &Volume) -> Camera {
+    let mut r = || {
+        *seed = seed.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = *seed;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let orbit = Orbit {
+        azimuth_deg: 360.0 * r(),
+        elevation_deg: 160.0 * r() - 80.0,
+        ..Orbit::default()
+    };
+    Camera::orbit(v, &orbit, 256, 256).unwrap()
+}
+
 /// CPU time of the whole process (all threads, dead ones included), in ms.
 fn cpu_ms() -> f64 {
     let s = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
@@ -393,19 +410,7 @@ fn main() {
             let warm = Camera::orbit(v, &Orbit::default(), 256, 256).unwrap();
             renderer.render(&scene, &warm, o).unwrap();
             for _ in 0..n {
-                let mut r = || {
-                    seed = seed.wrapping_add(0x9E37_79B9_7F4A_7C15);
-                    let mut z = seed;
-                    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-                    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-                    ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
-                };
-                let orbit = Orbit {
-                    azimuth_deg: 360.0 * r(),
-                    elevation_deg: 160.0 * r() - 80.0,
-                    ..Orbit::default()
-                };
-                let cam = Camera::orbit(v, &orbit, 256, 256).unwrap();
+                let cam = next_view(&mut seed, v);
                 let t = Instant::now();
                 let c0 = cpu_ms();
                 let (_, s) = renderer.render(&scene, &cam, o).unwrap();
@@ -460,19 +465,7 @@ fn ab(sets: &[(&str, Arc<Volume>)], views: usize, names: [&str; 2], opts: [Rende
         let mut evaluated = [0u64; 2];
         let mut seed = 0x5eedu64;
         for _ in 0..views {
-            let mut r = || {
-                seed = seed.wrapping_add(0x9E37_79B9_7F4A_7C15);
-                let mut z = seed;
-                z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-                z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-                ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
-            };
-            let orbit = Orbit {
-                azimuth_deg: 360.0 * r(),
-                elevation_deg: 160.0 * r() - 80.0,
-                ..Orbit::default()
-            };
-            let cam = Camera::orbit(v, &orbit, 256, 256).unwrap();
+            let cam = next_view(&mut seed, v);
             let mut per = [Vec::new(), Vec::new()];
             for _ in 0..3 {
                 for i in 0..2 {

@@ -37,6 +37,18 @@ struct ClassKey {
     emptiness: Emptiness,
 }
 
+impl ClassKey {
+    fn of(scene: &Scene, options: &RenderOptions) -> ClassKey {
+        ClassKey {
+            tf: scene.tf.clone(),
+            range: scene.volume.value_range(),
+            step_voxels: scene.step_voxels,
+            mode: scene.mode,
+            emptiness: options.emptiness,
+        }
+    }
+}
+
 struct OccCache {
     tree: Weak<MinMaxOctree>,
     key: ClassKey,
@@ -122,13 +134,7 @@ impl Renderer {
         options: &RenderOptions,
     ) -> Result<Arc<Occupancy>, VolcastError> {
         let tree = self.octree(&scene.volume, options.leaf_size)?;
-        let key = ClassKey {
-            tf: scene.tf.clone(),
-            range: scene.volume.value_range(),
-            step_voxels: scene.step_voxels,
-            mode: scene.mode,
-            emptiness: options.emptiness,
-        };
+        let key = ClassKey::of(scene, options);
         let wt = Arc::downgrade(&tree);
         if let Some(c) = &self.occ {
             if Weak::ptr_eq(&c.tree, &wt) && c.key == key {
@@ -158,13 +164,7 @@ impl Renderer {
         options: &RenderOptions,
     ) -> Result<Arc<BlockMask>, VolcastError> {
         let tree = self.octree(&scene.volume, BLOCK_SIZE)?;
-        let key = ClassKey {
-            tf: scene.tf.clone(),
-            range: scene.volume.value_range(),
-            step_voxels: scene.step_voxels,
-            mode: scene.mode,
-            emptiness: options.emptiness,
-        };
+        let key = ClassKey::of(scene, options);
         let wt = Arc::downgrade(&tree);
         if let Some((t, k, m)) = &self.blocks {
             if Weak::ptr_eq(t, &wt) && *k == key {
