@@ -7,13 +7,13 @@ use std::time::Instant;
 
 use rayon::prelude::*;
 
-use crate::camera::Camera;
+use crate::camera::{Camera, Ray};
 use crate::classify::ClassificationTable;
 use crate::composite::Accumulator;
 use crate::frame::Frame;
 use crate::interp::{gradient, trilinear, Voxel};
 use crate::math::Vec3;
-use crate::ray::{clipped_samples, index_point, pixel_model_ray, sample_span};
+use crate::ray::{clipped_samples, index_point, pixel_model_ray, sample_span, RaySpan};
 use crate::scene::{Mode, Scene};
 use crate::stats::Stats;
 use crate::volume::{Volume, VoxelData};
@@ -89,31 +89,53 @@ fn pixel<T: Voxel>(
         Mode::Isosurface { value: iso } => {
             let first = samples.clone().find(|&i| value_at(i) >= iso);
             let Some(i) = first else { return [0.0; 4] };
-            // Bisection between the last sample below the value and the first at or
-            // above it; a ray that starts inside the surface hits where it starts.
-            let mut t_hi = span.t(i, dt);
-            if i > samples.start {
-                let mut t_lo = span.t(i - 1, dt);
-                for _ in 0..ISO_BISECTIONS {
-                    let t = 0.5 * (t_lo + t_hi);
-                    if trilinear(data, dims, index_point(&ray, t, inv)) >= iso {
-                        t_hi = t;
-                    } else {
-                        t_lo = t;
-                    }
-                }
-            }
-            let p = index_point(&ray, t_hi, inv);
-            let c = table.base.lookup(iso);
-            let light = scene.lighting.unwrap_or_default();
-            let rgb = light.shade(
-                [c[0], c[1], c[2]],
-                gradient(data, dims, p, spacing),
-                -ray.dir,
-            );
-            [rgb[0] as f32, rgb[1] as f32, rgb[2] as f32, 1.0]
+            iso_pixel(scene, table, data, &ray, &span, i, i > samples.start)
         }
     }
+}
+
+/// The pixel of an isosurface first reached at sample `hit`: the hit refined by bisection
+/// towards the previous sample (when `refine`: a ray that starts inside the surface hits
+/// where it starts), coloured by the table at the iso value and gradient-shaded. Shared
+/// by the reference and the fast engines' modes path, so both give the same pixel.
+pub(crate) fn iso_pixel<T: Voxel>(
+    scene: &Scene,
+    table: &ClassificationTable,
+    data: &[T],
+    ray: &Ray,
+    span: &RaySpan,
+    hit: usize,
+    refine: bool,
+) -> [f32; 4] {
+    let Mode::Isosurface { value: iso } = scene.mode else {
+        return [0.0; 4];
+    };
+    let volume = &*scene.volume;
+    let dims = volume.dims();
+    let spacing = Vec3::from(volume.spacing());
+    let inv = Vec3::new(1.0 / spacing.x, 1.0 / spacing.y, 1.0 / spacing.z);
+    let dt = scene.step();
+    let mut t_hi = span.t(hit, dt);
+    if refine {
+        let mut t_lo = span.t(hit - 1, dt);
+        for _ in 0..ISO_BISECTIONS {
+            let t = 0.5 * (t_lo + t_hi);
+            if trilinear(data, dims, index_point(ray, t, inv)) >= iso {
+                t_hi = t;
+            } else {
+                t_lo = t;
+            }
+        }
+    }
+    let p = index_point(ray, t_hi, inv);
+    let c = table.base.lookup(iso);
+    let light = scene.lighting.unwrap_or_default();
+    let rgb = light.shade(
+        [c[0], c[1], c[2]],
+        gradient(data, dims, p, spacing),
+        -ray.dir,
+    );
+    [rgb[0] as f32, rgb[1] as f32, rgb[2] as f32, 1.0]
 }
 
 /// Bisection steps refining an isosurface hit: 2^-12 of a step is far below a pixel.

@@ -7,8 +7,8 @@ use std::ops::Range;
 
 use crate::camera::Ray;
 use crate::classify::ClassificationTable;
-use crate::engine::reference::ISO_BISECTIONS;
-use crate::interp::{gradient, trilinear, Voxel};
+use crate::engine::reference::iso_pixel;
+use crate::interp::{trilinear, Voxel};
 use crate::math::Vec3;
 use crate::ray::{index_point, RaySpan};
 use crate::scene::{Mode, Scene};
@@ -82,31 +82,9 @@ fn run<T: Voxel>(
             }
             match hit {
                 None => [0.0; 4],
-                Some(i) => {
-                    // The sample before the hit may have been skipped (its leaf lies
-                    // below the value), so it is evaluated here from its position.
-                    let mut t_hi = span.t(i as usize, dt);
-                    if i > first_sample {
-                        let mut t_lo = span.t(i as usize - 1, dt);
-                        for _ in 0..ISO_BISECTIONS {
-                            let t = 0.5 * (t_lo + t_hi);
-                            if at(t) >= iso {
-                                t_hi = t;
-                            } else {
-                                t_lo = t;
-                            }
-                        }
-                    }
-                    let p = index_point(ray, t_hi, inv);
-                    let c = table.base.lookup(iso);
-                    let light = scene.lighting.unwrap_or_default();
-                    let rgb = light.shade(
-                        [c[0], c[1], c[2]],
-                        gradient(data, dims, p, spacing),
-                        -ray.dir,
-                    );
-                    [rgb[0] as f32, rgb[1] as f32, rgb[2] as f32, 1.0]
-                }
+                // The sample before the hit may have been skipped (its leaf lies below
+                // the value); the bisection evaluates it from its position.
+                Some(i) => iso_pixel(scene, table, data, ray, span, i as usize, i > first_sample),
             }
         }
         Mode::Dvr | Mode::Mip => unreachable_mode(),
