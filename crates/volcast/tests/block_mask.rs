@@ -32,30 +32,41 @@ fn frames_with_and_without_the_block_mask_agree() {
                         ..Orbit::default()
                     };
                     let cam = Camera::orbit(&volume, &orbit, 64, 48).unwrap();
-                    let on = RenderOptions {
-                        engine,
-                        simd,
-                        threads: Some(2),
-                        ..RenderOptions::default()
-                    };
-                    let off = RenderOptions {
-                        block_mask: false,
-                        ..on.clone()
-                    };
-                    let what = format!("{level:?} {mode:?} {engine:?} view {i}");
-                    let (a, sa) = Renderer::new().render(&scene, &cam, &on).unwrap();
-                    let (b, sb) = Renderer::new().render(&scene, &cam, &off).unwrap();
-                    assert_eq!(sb.samples_skipped_by_blocks, 0, "{what}");
-                    // The same samples in all: those the mask drops plus those evaluated.
-                    assert_eq!(
-                        sa.samples_evaluated + sa.samples_skipped_by_blocks,
-                        sb.samples_evaluated,
-                        "{what}"
-                    );
-                    skipped += sa.samples_skipped_by_blocks;
-                    for (p, q) in a.pixels().iter().zip(b.pixels()) {
-                        for c in 0..4 {
-                            assert!((p[c] - q[c]).abs() <= 1e-6, "{what}: {p:?} vs {q:?}");
+                    for et in [RenderOptions::default().early_termination, None] {
+                        let on = RenderOptions {
+                            engine,
+                            simd,
+                            threads: Some(2),
+                            early_termination: et,
+                            ..RenderOptions::default()
+                        };
+                        let off = RenderOptions {
+                            block_mask: false,
+                            ..on.clone()
+                        };
+                        let what = format!("{level:?} {mode:?} {engine:?} view {i} et {et:?}");
+                        let (a, sa) = Renderer::new().render(&scene, &cam, &on).unwrap();
+                        let (b, sb) = Renderer::new().render(&scene, &cam, &off).unwrap();
+                        assert_eq!(sb.samples_skipped_by_blocks, 0, "{what}");
+                        if et.is_none() {
+                            // The same samples in all: those the mask drops plus those
+                            // evaluated. (With early termination the packed batches can
+                            // end a ray a few samples apart.)
+                            assert_eq!(
+                                sa.samples_evaluated + sa.samples_skipped_by_blocks,
+                                sb.samples_evaluated,
+                                "{what}"
+                            );
+                        }
+                        skipped += sa.samples_skipped_by_blocks;
+                        // Early termination stops at the end of a batch, and packed
+                        // batches end elsewhere: the pixels then differ by at most what
+                        // the termination threshold leaves out.
+                        let tol = et.map_or(1e-6, |t| (1.0 - t) as f32);
+                        for (p, q) in a.pixels().iter().zip(b.pixels()) {
+                            for c in 0..4 {
+                                assert!((p[c] - q[c]).abs() <= tol, "{what}: {p:?} vs {q:?}");
+                            }
                         }
                     }
                 }

@@ -621,6 +621,12 @@ unsafe fn prefetch(g: &Geo, p: [__m512; 3], d: [__m512; 3], size: usize) {
     }
 }
 
+/// Samples that passed the block mask and wait for a full batch: their positions.
+struct Pending {
+    p: [[f32; 2 * W]; 3],
+    len: usize,
+}
+
 #[target_feature(enable = "avx512f,avx2,fma")]
 #[inline]
 unsafe fn run<const K: u8>(
@@ -650,47 +656,88 @@ unsafe fn run<const K: u8>(
         U16 | I16 => 2,
         _ => 4,
     };
+    // With the block mask, batches thinned out by it are packed into full ones before
+    // any voxel is fetched: the positions of the surviving lanes wait in `pending`.
+    let mut pending = Pending {
+        p: [[0.0; 2 * W]; 3],
+        len: 0,
+    };
+    let mut exhausted = false;
     loop {
-        let n = it.fill(&mut idx);
-        if n == 0 {
-            break;
-        }
-        let base = idx[0];
-        let mut m: __mmask16 = if n == W { 0xFFFF } else { (1u16 << n) - 1 };
-        let b = ray.point(sh, base);
-        let pb = [b[0] as f32, b[1] as f32, b[2] as f32];
-        let rel = _mm512_cvtepi32_ps(_mm512_sub_epi32(
-            _mm512_loadu_si512(idx.as_ptr() as *const _),
-            _mm512_set1_epi32(base as i32),
-        ));
-        let p = [0, 1, 2].map(|a| _mm512_fmadd_ps(rel, d[a], _mm512_set1_ps(pb[a])));
-        if sh.prefetch {
-            prefetch(g, p, d, size);
-        }
+        // The next batch to evaluate: positions and lanes.
+        let (m, p) = loop {
+            if pending.len >= W || (exhausted && pending.len > 0) {
+                let take = pending.len.min(W);
+                let m: __mmask16 = if take == W {
+                    0xFFFF
+                } else {
+                    (1u16 << take) - 1
+                };
+                let p = [0, 1, 2].map(|a| _mm512_loadu_ps(pending.p[a].as_ptr()));
+                let rest = pending.len - take;
+                for a in 0..3 {
+                    let tail = _mm512_loadu_ps(pending.p[a].as_ptr().add(W));
+                    _mm512_storeu_ps(pending.p[a].as_mut_ptr(), tail);
+                }
+                pending.len = rest;
+                break (m, Some(p));
+            }
+            if exhausted {
+                break (0, None);
+            }
+            let n = it.fill(&mut idx);
+            if n == 0 {
+                exhausted = true;
+                continue;
+            }
+            let base = idx[0];
+            let mut m: __mmask16 = if n == W { 0xFFFF } else { (1u16 << n) - 1 };
+            let b = ray.point(sh, base);
+            let pb = [b[0] as f32, b[1] as f32, b[2] as f32];
+            let rel = _mm512_cvtepi32_ps(_mm512_sub_epi32(
+                _mm512_loadu_si512(idx.as_ptr() as *const _),
+                _mm512_set1_epi32(base as i32),
+            ));
+            let p = [0, 1, 2].map(|a| _mm512_fmadd_ps(rel, d[a], _mm512_set1_ps(pb[a])));
+            if sh.prefetch {
+                prefetch(g, p, d, size);
+            }
+            if filter.is_none() && g.blocks.is_none() {
+                break (m, Some(p));
+            }
+            let c = [0, 1, 2].map(|a| cell(p[a], g.top[a], g.cmax[a]).0);
+            if let Some(fl) = filter {
+                let keep = match fl.tables.leaf_shift {
+                    Some(shift) => filter_keep_runs(fl, m, c, shift),
+                    None => filter_keep(fl, m, c),
+                };
+                out.skipped += m.count_ones() - keep.count_ones();
+                m = keep;
+            }
+            if let Some(bm) = g.blocks {
+                let keep = block_keep(m, c, bm);
+                out.block_skipped += m.count_ones() - keep.count_ones();
+                m = keep;
+            }
+            if m == 0 {
+                continue;
+            }
+            if pending.len == 0 && m == 0xFFFF {
+                break (m, Some(p));
+            }
+            let at = pending.len;
+            for a in 0..3 {
+                let packed = _mm512_maskz_compress_ps(m, p[a]);
+                _mm512_storeu_ps(pending.p[a].as_mut_ptr().add(at), packed);
+            }
+            pending.len += m.count_ones() as usize;
+        };
+        let Some(p) = p else { break };
         let (cx, fx) = cell(p[0], g.top[0], g.cmax[0]);
         let (cy, fy) = cell(p[1], g.top[1], g.cmax[1]);
         let (cz, fz) = cell(p[2], g.top[2], g.cmax[2]);
         let c = [cx, cy, cz];
         let f = [fx, fy, fz];
-        if let Some(fl) = filter {
-            let keep = match fl.tables.leaf_shift {
-                Some(shift) => filter_keep_runs(fl, m, c, shift),
-                None => filter_keep(fl, m, c),
-            };
-            out.skipped += m.count_ones() - keep.count_ones();
-            m = keep;
-            if m == 0 {
-                continue;
-            }
-        }
-        if let Some(bm) = g.blocks {
-            let keep = block_keep(m, c, bm);
-            out.block_skipped += m.count_ones() - keep.count_ones();
-            m = keep;
-            if m == 0 {
-                continue;
-            }
-        }
         out.evaluated += m.count_ones();
         let value = trilinear::<K>(g, v, m, offset(g, m, c), f);
         if !dvr {
