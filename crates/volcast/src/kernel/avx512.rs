@@ -726,9 +726,9 @@ unsafe fn run<const K: u8>(
                 break (m, Some(p));
             }
             let at = pending.len;
-            for a in 0..3 {
-                let packed = _mm512_maskz_compress_ps(m, p[a]);
-                _mm512_storeu_ps(pending.p[a].as_mut_ptr().add(at), packed);
+            for (dst, pa) in pending.p.iter_mut().zip(p) {
+                let packed = _mm512_maskz_compress_ps(m, pa);
+                _mm512_storeu_ps(dst.as_mut_ptr().add(at), packed);
             }
             pending.len += m.count_ones() as usize;
         };
