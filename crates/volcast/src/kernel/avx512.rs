@@ -663,6 +663,9 @@ unsafe fn run<const K: u8>(
         len: 0,
     };
     let mut exhausted = false;
+    let iota = _mm512_setr_ps(
+        0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0, 10.0, 11.0, 12.0, 13.0, 14.0, 15.0,
+    );
     loop {
         // The next batch to evaluate: positions and lanes.
         let (m, p) = loop {
@@ -685,19 +688,25 @@ unsafe fn run<const K: u8>(
             if exhausted {
                 break (0, None);
             }
-            let n = it.fill(&mut idx);
-            if n == 0 {
-                exhausted = true;
-                continue;
-            }
-            let base = idx[0];
+            // Mostly the next sixteen samples are consecutive: no index list needed.
+            let (n, base, rel) = match it.run_of(W as u32) {
+                Some(first) => (W, first, iota),
+                None => {
+                    let n = it.fill(&mut idx);
+                    if n == 0 {
+                        exhausted = true;
+                        continue;
+                    }
+                    let rel = _mm512_cvtepi32_ps(_mm512_sub_epi32(
+                        _mm512_loadu_si512(idx.as_ptr() as *const _),
+                        _mm512_set1_epi32(idx[0] as i32),
+                    ));
+                    (n, idx[0], rel)
+                }
+            };
             let mut m: __mmask16 = if n == W { 0xFFFF } else { (1u16 << n) - 1 };
             let b = ray.point(sh, base);
             let pb = [b[0] as f32, b[1] as f32, b[2] as f32];
-            let rel = _mm512_cvtepi32_ps(_mm512_sub_epi32(
-                _mm512_loadu_si512(idx.as_ptr() as *const _),
-                _mm512_set1_epi32(base as i32),
-            ));
             let p = [0, 1, 2].map(|a| _mm512_fmadd_ps(rel, d[a], _mm512_set1_ps(pb[a])));
             if sh.prefetch {
                 prefetch(g, p, d, size);

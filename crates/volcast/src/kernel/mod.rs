@@ -263,6 +263,20 @@ impl<'r> Indices<'r> {
         n
     }
 
+    /// The first of the next `w` samples when they are consecutive (one range holds
+    /// them all), handing them out; `None` leaves the cursor for [`Indices::fill`].
+    #[inline(always)]
+    pub fn run_of(&mut self, w: u32) -> Option<u32> {
+        if self.cur >= self.end && !self.next_range() {
+            return None;
+        }
+        (self.end - self.cur >= w).then(|| {
+            let first = self.cur;
+            self.cur += w;
+            first
+        })
+    }
+
     /// The sample index `ahead` samples after the last one handed out (for prefetch).
     #[inline]
     pub fn peek(&self, ahead: u32) -> Option<u32> {
