@@ -2,6 +2,38 @@
 
 use std::ops::{Add, Div, Mul, Neg, Sub};
 
+/// `x.floor()` without a libm call on the baseline x86-64 target (no SSE4.1 rounding
+/// instruction there): the hot producer loops round several times per ray. The same
+/// value as `floor` (the sign of a zero aside) for every finite or infinite `x`.
+#[inline(always)]
+pub fn floor_fast(x: f64) -> f64 {
+    if x.abs() < 4.0e15 {
+        let t = x as i64 as f64;
+        if t > x {
+            t - 1.0
+        } else {
+            t
+        }
+    } else {
+        x.floor()
+    }
+}
+
+/// `x.ceil()` the same way as [`floor_fast`].
+#[inline(always)]
+pub fn ceil_fast(x: f64) -> f64 {
+    if x.abs() < 4.0e15 {
+        let t = x as i64 as f64;
+        if t < x {
+            t + 1.0
+        } else {
+            t
+        }
+    } else {
+        x.ceil()
+    }
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Vec3 {
     pub x: f64,
@@ -145,6 +177,44 @@ impl Mul<Vec3> for Mat3 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn fast_rounding_equals_std() {
+        let mut xs = vec![
+            0.0,
+            -0.0,
+            0.5,
+            -0.5,
+            1.0,
+            -1.0,
+            2.5,
+            -2.5,
+            1e-300,
+            -1e-300,
+            3.999_999_999_999_999,
+            4.0e15,
+            -4.0e15,
+            4.5e15 + 1.0,
+            1e300,
+            -1e300,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+        ];
+        let mut seed = 7u64;
+        for _ in 0..10_000 {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            let u = (seed >> 11) as f64 / (1u64 << 53) as f64;
+            xs.push((u - 0.5) * 2e6);
+            xs.push(((u - 0.5) * 64.0).round() + [0.0, 1e-12, -1e-12][(seed % 3) as usize]);
+        }
+        for x in xs {
+            assert_eq!(floor_fast(x), x.floor(), "floor {x}");
+            assert_eq!(ceil_fast(x), x.ceil(), "ceil {x}");
+        }
+        assert!(floor_fast(f64::NAN).is_nan() && ceil_fast(f64::NAN).is_nan());
+    }
 
     #[test]
     fn inverse_undoes_a_general_matrix() {

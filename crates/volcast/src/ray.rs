@@ -51,7 +51,8 @@ pub fn intersect_box(ray: &Ray, lo: Vec3, hi: Vec3) -> Option<(f64, f64)> {
             }
             continue;
         }
-        let (mut a, mut b) = ((l - o) / d, (h - o) / d);
+        let inv = 1.0 / d;
+        let (mut a, mut b) = ((l - o) * inv, (h - o) * inv);
         if a > b {
             std::mem::swap(&mut a, &mut b);
         }
@@ -71,7 +72,7 @@ pub fn sample_span(volume: &Volume, ray: &Ray, dt: f64) -> Option<RaySpan> {
     if t_exit <= t_entry {
         return None;
     }
-    let count = ((t_exit - t_entry) / dt).ceil() as usize;
+    let count = crate::math::ceil_fast((t_exit - t_entry) / dt) as usize;
     (count > 0).then_some(RaySpan {
         t_entry,
         t_exit,

@@ -4,6 +4,8 @@
 
 use std::ops::Range;
 
+use crate::math::{ceil_fast, floor_fast};
+
 use crate::camera::Ray;
 use crate::ray::RaySpan;
 use crate::refine::BitTable;
@@ -27,8 +29,8 @@ pub fn push_range(
         return false;
     }
     let count = span.count as f64;
-    let a = (((ta - span.t_entry) / dt).ceil() - 1.0).clamp(0.0, count) as u32;
-    let b = (((tb - span.t_entry) / dt).floor() + 2.0).clamp(0.0, count) as u32;
+    let a = (ceil_fast((ta - span.t_entry) / dt) - 1.0).clamp(0.0, count) as u32;
+    let b = (floor_fast((tb - span.t_entry) / dt) + 2.0).clamp(0.0, count) as u32;
     if a >= b {
         return false;
     }
