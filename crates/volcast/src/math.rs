@@ -67,8 +67,10 @@ impl Vec3 {
     pub fn length(self) -> f64 {
         self.dot(self).sqrt()
     }
+    /// The unit vector along `self` (one division, three products: rays are set up per
+    /// pixel in the producer's loop, and every engine normalises the same way).
     pub fn normalized(self) -> Vec3 {
-        self / self.length()
+        self * (1.0 / self.length())
     }
     /// Component-wise product.
     #[allow(clippy::should_implement_trait)]
