@@ -2,7 +2,7 @@
 //! transfer functions, image sizes and sample distances.
 //!
 //! VTK runs in a child process (bench/peers/vtk_peer.py, `serve` mode) that this module
-//! drives line by line, so volcast and VTK frames alternate in one run, view by view.
+//! drives line by line, so volcast and VTK frames alternate in one run, frame by frame.
 //! Each image is compared with volcast's reference image of the same view (PSNR over
 //! black).
 
@@ -438,24 +438,59 @@ pub fn run(config: &PeersConfig, progress: &mut dyn FnMut(&str)) -> Result<Peers
                     rows[2].ms.push(None);
                     rows[2].cpu.push(None);
                 }
-                for (si, slot) in slots.iter_mut().enumerate().take(2) {
-                    let _ = slot.render(&scene, &cam); // warm, as VTK's
-                    let mut t = vec![];
-                    let mut c = vec![];
-                    let mut last = None;
-                    for _ in 0..config.repeats.max(1) {
-                        if let Some((f, s)) = slot.render(&scene, &cam) {
-                            t.push(s.wall_ms);
-                            c.extend(s.cpu_ms);
-                            last = Some(f);
+                // Frame by frame in turn: streaming, conventional, then each VTK mapper,
+                // `repeats` times, so the host's drift hits all of them alike.
+                let n_vtk = config.mappers.len();
+                let mut t = vec![vec![]; 2 + n_vtk];
+                let mut c = vec![vec![]; 2 + n_vtk];
+                let mut last = [None, None];
+                let cam_json = export_camera(&scene.volume, view, setting.size, setting.size)?;
+                for rep in 0..config.repeats.max(1) {
+                    for (si, slot) in slots.iter_mut().enumerate().take(2) {
+                        // Each timed frame follows a warm one of the same renderer, as
+                        // the VTK script does: the others' frames in between evict caches.
+                        let _ = slot.render(&scene, &cam);
+                        if let Some((f, st)) = slot.render(&scene, &cam) {
+                            t[si].push(st.wall_ms);
+                            c[si].extend(st.cpu_ms);
+                            last[si] = Some(f);
                         }
                     }
-                    rows[si].ms.push(median(&t));
-                    rows[si].cpu.push(median(&c));
-                    if let (Some(f), Some(r)) = (&last, &reference) {
+                    let Some(p) = peer.as_mut().filter(|_| vtk_ok) else {
+                        continue;
+                    };
+                    for (mi, m) in config.mappers.iter().enumerate() {
+                        if rows[3 + mi].error.is_some() {
+                            continue;
+                        }
+                        // The last repeat keeps its image for the PSNR.
+                        let img = config.out_dir.join(format!("vtk-{m}.rgba"));
+                        let keep = rep + 1 == config.repeats.max(1);
+                        let cmd = json!({
+                            "cmd": "render", "mapper": m, "camera": cam_json,
+                            "frames": 1, "image": if keep { Some(&img) } else { None },
+                        });
+                        match p.call(&cmd) {
+                            Ok(v) => {
+                                let num = |k: &str| -> Vec<f64> {
+                                    v[k].as_array()
+                                        .map(|a| a.iter().filter_map(|x| x.as_f64()).collect())
+                                        .unwrap_or_default()
+                                };
+                                t[2 + mi].extend(num("ms"));
+                                c[2 + mi].extend(num("cpu_ms"));
+                            }
+                            Err(e) => rows[3 + mi].error = Some(e.to_string()),
+                        }
+                    }
+                }
+                for si in 0..2 {
+                    rows[si].ms.push(median(&t[si]));
+                    rows[si].cpu.push(median(&c[si]));
+                    if let (Some(f), Some(r)) = (&last[si], &reference) {
                         rows[si].psnr.push(psnr_db(f, &r.0));
                     }
-                    if let (0, Some(f)) = (vi, &last) {
+                    if let (0, Some(f)) = (vi, &last[si]) {
                         let p = config.out_dir.join(image_name(
                             &setting.name,
                             &spec.name,
@@ -463,11 +498,11 @@ pub fn run(config: &PeersConfig, progress: &mut dyn FnMut(&str)) -> Result<Peers
                         ));
                         save_rgba_png(&p, &rgba_over_black(f), setting.size, setting.size)?;
                     }
-                    if let Some(e) = &slot.error {
+                    if let Some(e) = &slots[si].error {
                         rows[si].error = Some(e.clone());
                     }
                 }
-                if let (Some(p), true) = (peer.as_mut(), vtk_ok) {
+                if vtk_ok && peer.is_some() {
                     for (mi, m) in config.mappers.iter().enumerate() {
                         let row = &mut rows[3 + mi];
                         if row.error.is_some() {
@@ -475,51 +510,24 @@ pub fn run(config: &PeersConfig, progress: &mut dyn FnMut(&str)) -> Result<Peers
                             row.cpu.push(None);
                             continue;
                         }
+                        row.ms.push(median(&t[2 + mi]));
+                        row.cpu.push(median(&c[2 + mi]));
                         let img = config.out_dir.join(format!("vtk-{m}.rgba"));
-                        let cam_json =
-                            export_camera(&scene.volume, view, setting.size, setting.size)?;
-                        let cmd = json!({
-                            "cmd": "render", "mapper": m, "camera": cam_json,
-                            "frames": config.repeats.max(1), "image": img,
-                        });
-                        match p.call(&cmd) {
-                            Ok(v) => {
-                                let t: Vec<f64> = v["ms"]
-                                    .as_array()
-                                    .map(|a| a.iter().filter_map(|x| x.as_f64()).collect())
-                                    .unwrap_or_default();
-                                row.ms.push(median(&t));
-                                let c: Vec<f64> = v["cpu_ms"]
-                                    .as_array()
-                                    .map(|a| a.iter().filter_map(|x| x.as_f64()).collect())
-                                    .unwrap_or_default();
-                                row.cpu.push(median(&c));
-                                if let (Ok(bytes), Some(r)) = (std::fs::read(&img), &ref_rgba) {
-                                    if vi == 0 && bytes.len() == r.len() {
-                                        let p = config.out_dir.join(image_name(
-                                            &setting.name,
-                                            &spec.name,
-                                            &row.name,
-                                        ));
-                                        save_rgba_png(&p, &bytes, setting.size, setting.size)?;
-                                    }
-                                    if bytes.len() == r.len() {
-                                        row.psnr.push(psnr_rgba(
-                                            &bytes,
-                                            r,
-                                            setting.size,
-                                            setting.size,
-                                        ));
-                                    }
-                                }
-                                let _ = std::fs::remove_file(&img);
+                        if let (Ok(bytes), Some(r)) = (std::fs::read(&img), &ref_rgba) {
+                            if vi == 0 && bytes.len() == r.len() {
+                                let p = config.out_dir.join(image_name(
+                                    &setting.name,
+                                    &spec.name,
+                                    &row.name,
+                                ));
+                                save_rgba_png(&p, &bytes, setting.size, setting.size)?;
                             }
-                            Err(e) => {
-                                row.error = Some(e.to_string());
-                                row.ms.push(None);
-                                row.cpu.push(None);
+                            if bytes.len() == r.len() {
+                                row.psnr
+                                    .push(psnr_rgba(&bytes, r, setting.size, setting.size));
                             }
                         }
+                        let _ = std::fs::remove_file(&img);
                     }
                 }
                 let line = rows
@@ -643,8 +651,8 @@ pub fn markdown(r: &PeersReport) -> String {
         writeln!(
         s,
         "`{}` — {} — CPU: {} ({} logical CPUs), {} threads for every renderer. {} seeded views \
-         (seed {}), one warm frame then {} timed frames per view and renderer (VTK timings \
-         include a pixel read-back); renderers alternate view by view. PSNR of each image \
+         (seed {}), {} timed frames per view and renderer, each after a warm frame of the same \
+         renderer (VTK timings include a pixel read-back); renderers alternate frame by frame. PSNR of each image \
          against volcast's reference image of the same view, over black.\n",
         r.command,
         r.machine.date_utc,
