@@ -3,7 +3,8 @@
 //! presets; fuel enlarged to 256³ by trilinear upsampling).
 //!
 //! `cargo run --release -p volcast --example engine_bench -- [views] [threads] [configs]`
-//! where configs is a comma list of names from `configs()` (default: all).
+//! where configs is a comma list of names from `configs()` (default: all). `SETTING=b`
+//! renders the peers' setting (b) instead: 512², step 0.5, shaded.
 
 use std::sync::Arc;
 use std::time::Instant;
@@ -303,7 +304,31 @@ fn next_view(seed: &mut u64, v: &Volume) -> Camera {
         elevation_deg: 160.0 * r() - 80.0,
         ..Orbit::default()
     };
-    Camera::orbit(v, &orbit, 256, 256).unwrap()
+    let n = side();
+    Camera::orbit(v, &orbit, n, n).unwrap()
+}
+
+/// `SETTING=b` in the environment: the peers' setting (b), 512², step 0.5, shaded;
+/// otherwise the paper's protocol (256², step 1, unshaded).
+fn setting_b() -> bool {
+    std::env::var("SETTING").is_ok_and(|s| s == "b")
+}
+
+fn side() -> u32 {
+    if setting_b() {
+        512
+    } else {
+        256
+    }
+}
+
+fn scene_for(v: &Arc<Volume>, tf: &str) -> Scene {
+    let mut scene = Scene::new(v.clone(), preset(tf).unwrap());
+    if setting_b() {
+        scene.step_voxels = 0.5;
+        scene.lighting = Some(volcast::Lighting::default());
+    }
+    scene
 }
 
 /// CPU time of the whole process (all threads, dead ones included), in ms.
@@ -395,7 +420,7 @@ fn main() {
         print!("{name:<22}");
         let mut meds = Vec::new();
         for (tf, v) in &sets {
-            let scene = Scene::new(v.clone(), preset(tf).unwrap());
+            let scene = scene_for(v, tf);
             let mut seed = 0x5eedu64;
             let mut times = Vec::new();
             let mut ks = Vec::new();
@@ -407,7 +432,7 @@ fn main() {
             } else {
                 views
             };
-            let warm = Camera::orbit(v, &Orbit::default(), 256, 256).unwrap();
+            let warm = Camera::orbit(v, &Orbit::default(), side(), side()).unwrap();
             renderer.render(&scene, &warm, o).unwrap();
             for _ in 0..n {
                 let cam = next_view(&mut seed, v);
@@ -454,9 +479,9 @@ fn ab(sets: &[(&str, Arc<Volume>)], views: usize, names: [&str; 2], opts: [Rende
         names[0], names[1]
     );
     for (tf, v) in sets {
-        let scene = Scene::new(v.clone(), preset(tf).unwrap());
+        let scene = scene_for(v, tf);
         let mut renderers = [Renderer::new(), Renderer::new()];
-        let warm = Camera::orbit(v, &Orbit::default(), 256, 256).unwrap();
+        let warm = Camera::orbit(v, &Orbit::default(), side(), side()).unwrap();
         for i in 0..2 {
             renderers[i].render(&scene, &warm, &opts[i]).unwrap();
         }

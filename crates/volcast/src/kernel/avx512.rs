@@ -396,8 +396,9 @@ unsafe fn differences_u8_linear<const K: u8>(
     m: __mmask16,
     c: [__m512i; 3],
     f: [__m512; 3],
+    given: Option<[__m512i; 4]>,
 ) -> Option<[__m512; 3]> {
-    if grad_is_slow::<K>(g, m, c) {
+    if given.is_none() && grad_is_slow::<K>(g, m, c) {
         return None;
     }
     let z = _mm512_setzero_si512();
@@ -434,7 +435,10 @@ unsafe fn differences_u8_linear<const K: u8>(
         );
         row(o)
     };
-    let (r00, r10, r01, r11) = (early(0, 0), early(1, 0), early(0, 1), early(1, 1));
+    let (r00, r10, r01, r11) = match given {
+        Some(r) => (r[0], r[1], r[2], r[3]),
+        None => (early(0, 0), early(1, 0), early(0, 1), early(1, 1)),
+    };
     // The cell's four rows interpolated along x, from the early rows' bytes 1 and 2.
     let (x00, x10, x01, x11) = (
         along_x(r00, 1),
@@ -507,11 +511,12 @@ unsafe fn shade<const K: u8>(
     f: [__m512; 3],
     to_eye: [__m512; 3],
     rgb: [__m512; 3],
+    rows: Option<[__m512i; 4]>,
 ) -> [__m512; 3] {
     let light = sh.light.as_ref().expect("shade only with lighting");
     let one = _mm512_set1_ps(1.0);
     let mut grad = [_mm512_setzero_ps(); 3];
-    let fast = differences_u8_linear::<K>(g, m, c, f);
+    let fast = differences_u8_linear::<K>(g, m, c, f, rows);
     if let Some(d) = fast {
         for a in 0..3 {
             grad[a] = _mm512_mul_ps(d[a], _mm512_set1_ps(sh.grad_scale[a]));
@@ -748,7 +753,35 @@ unsafe fn run<const K: u8>(
         let c = [cx, cy, cz];
         let f = [fx, fy, fz];
         out.evaluated += m.count_ones();
-        let value = trilinear::<K>(g, v, m, offset(g, m, c), f);
+        let off = offset(g, m, c);
+        // Shaded 8-bit linear batches read the cells' rows one voxel early: the same four
+        // gathers give the value (bytes 1, 2) and half the gradient (bytes 0…3).
+        let rows = if K == U8 && dvr && sh.light.is_some() && !grad_is_slow::<K>(g, m, c) {
+            let z = _mm512_setzero_si512();
+            let base = _mm512_sub_epi32(off, g.dx);
+            let ptr = g.ptr as *const _;
+            Some([
+                _mm512_mask_i32gather_epi32::<1>(z, m, base, ptr),
+                _mm512_mask_i32gather_epi32::<1>(z, m, _mm512_add_epi32(base, g.dy), ptr),
+                _mm512_mask_i32gather_epi32::<1>(z, m, _mm512_add_epi32(base, g.dz), ptr),
+                _mm512_mask_i32gather_epi32::<1>(z, m, _mm512_add_epi32(base, g.dyz), ptr),
+            ])
+        } else {
+            None
+        };
+        let value = match rows {
+            Some(r) => {
+                let ff = _mm512_set1_epi32(0xFF);
+                let x = |w: __m512i| {
+                    let b1 = _mm512_cvtepi32_ps(_mm512_and_si512(_mm512_srli_epi32::<8>(w), ff));
+                    let b2 = _mm512_cvtepi32_ps(_mm512_and_si512(_mm512_srli_epi32::<16>(w), ff));
+                    lerp(b1, b2, f[0])
+                };
+                let (x00, x10, x01, x11) = (x(r[0]), x(r[1]), x(r[2]), x(r[3]));
+                lerp(lerp(x00, x10, f[1]), lerp(x01, x11, f[1]), f[2])
+            }
+            None => trilinear::<K>(g, v, m, off, f),
+        };
         if !dvr {
             best = _mm512_mask_max_ps(best, m, value, best);
             continue;
@@ -765,7 +798,7 @@ unsafe fn run<const K: u8>(
         }
         let mut rgb = lookup_rgb(am, ti, tw, sh.rgb10.as_ptr());
         if sh.light.is_some() {
-            rgb = shade::<K>(sh, g, v, am, p, c, f, to_eye, rgb);
+            rgb = shade::<K>(sh, g, v, am, p, c, f, to_eye, rgb, rows);
         }
         let a = _mm512_maskz_mov_ps(am, alpha);
         // Transmittance in front of each lane: exclusive prefix product of (1 - a).
