@@ -126,6 +126,9 @@ impl Peer {
         let mut child = Command::new(python)
             .arg(script)
             .arg("serve")
+            // numpy's OpenBLAS pool would otherwise keep threads spinning beside VTK's
+            // and volcast's (seen in perf): VTK's own threads are set by the script.
+            .env("OPENBLAS_NUM_THREADS", "1")
             .stdin(Stdio::piped())
             .stdout(Stdio::piped())
             .stderr(Stdio::inherit())
