@@ -127,6 +127,36 @@ pub struct ScaleReport {
     pub notes: Vec<String>,
 }
 
+/// A least-squares line `y = a + b·x` and the largest relative distance of a point from it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AffineFit {
+    pub a: f64,
+    pub b: f64,
+    pub max_rel_dev: f64,
+}
+
+/// Fits `y = a + b·x` to two or more points with distinct `x`.
+pub fn affine_fit(points: &[(f64, f64)]) -> Option<AffineFit> {
+    let n = points.len() as f64;
+    if points.len() < 2 {
+        return None;
+    }
+    let mx = points.iter().map(|p| p.0).sum::<f64>() / n;
+    let my = points.iter().map(|p| p.1).sum::<f64>() / n;
+    let sxx: f64 = points.iter().map(|p| (p.0 - mx).powi(2)).sum();
+    if sxx <= 0.0 {
+        return None;
+    }
+    let sxy: f64 = points.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
+    let b = sxy / sxx;
+    let a = my - b * mx;
+    let max_rel_dev = points
+        .iter()
+        .map(|&(x, y)| ((y - (a + b * x)) / (a + b * x)).abs())
+        .fold(0.0, f64::max);
+    Some(AffineFit { a, b, max_rel_dev })
+}
+
 fn variants(engines: &[EngineKind], threads: Option<usize>) -> Vec<Variant> {
     engines
         .iter()
@@ -403,6 +433,24 @@ pub fn markdown(r: &ScaleReport) -> String {
             ))
             .unwrap_or_else(|| "n/a".into())
     );
+    let points: Vec<(f64, f64)> = r
+        .image_sweep
+        .iter()
+        .filter(|p| p.engine == "streaming")
+        .filter_map(|p| Some((p.pixels as f64, p.median_ms?)))
+        .collect();
+    if let Some(fit) = affine_fit(&points) {
+        let _ = writeln!(
+            s,
+            "Streaming's frame time against the least-squares line ms = a + b·pixels \
+             (a = {:.2} ms per frame, b = {:.1} ms per Mpixel): every image within {:.0} % \
+             of it. The per-pixel cost falls with size: a per-frame part is spread over more \
+             pixels, and denser rays share more cache lines.\n",
+            fit.a,
+            fit.b * 1e6,
+            100.0 * fit.max_rel_dev
+        );
+    }
     let _ = writeln!(s, "## Volume size\n");
     let _ = writeln!(s, "| engine | volume | source | median ms | volume MiB | RSS before MiB | peak RSS MiB | peak − before MiB | octree MiB (% of volume) | bricked copy MiB | structures % of volume |");
     let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|---|");
@@ -518,4 +566,22 @@ fn write_charts(r: &ScaleReport, dir: &std::path::Path) -> Result<Vec<String>> {
         true,
     )?;
     Ok(vec!["scale_image.png".into(), "scale_volume.png".into()])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn affine_fit_of_hand_computed_points() {
+        let f = affine_fit(&[(1.0, 3.0), (2.0, 5.0), (3.0, 7.0)]).unwrap();
+        assert!((f.a - 1.0).abs() < 1e-12 && (f.b - 2.0).abs() < 1e-12);
+        assert!(f.max_rel_dev < 1e-12);
+        // Mean (2, 3), Sxx 8, Sxy 10: b = 1.25, a = 0.5; the line gives 0.5, 3, 5.5.
+        let f = affine_fit(&[(0.0, 1.0), (2.0, 2.0), (4.0, 6.0)]).unwrap();
+        assert!((f.b - 1.25).abs() < 1e-12 && (f.a - 0.5).abs() < 1e-12);
+        assert!((f.max_rel_dev - 1.0).abs() < 1e-12);
+        assert_eq!(affine_fit(&[(1.0, 2.0)]), None);
+        assert_eq!(affine_fit(&[(1.0, 2.0), (1.0, 3.0)]), None);
+    }
 }

@@ -315,6 +315,9 @@ fn setting_b() -> bool {
 }
 
 fn side() -> u32 {
+    if let Some(n) = std::env::var("SIDE").ok().and_then(|s| s.parse().ok()) {
+        return n;
+    }
     if setting_b() {
         512
     } else {
