@@ -10,7 +10,8 @@
 //!
 //! Samples are taken W at a time from the ranges (a batch may span several ranges; the
 //! order along the ray is kept). A batch's first position is computed in f64 from the
-//! shared ray setup, the others step from it in f32.
+//! shared ray setup, the others step from it in f32. On AVX-512 the lanes that pass the
+//! block mask are packed into full batches before any voxel is fetched.
 
 use std::ops::Range;
 use std::sync::OnceLock;
