@@ -96,8 +96,10 @@ pub fn paper_variants(pipeline: Option<Pipeline>, threads: Option<usize>) -> Vec
         refine: true,
         prefetch: true,
         bricked: true,
-        // The paper's techniques only; volcast's own block mask is the `default` variant.
+        // The paper's techniques only; volcast's own block mask and dynamic tile queue
+        // are the `default` variant.
         block_mask: false,
+        assignment: volcast::options::Assignment::StaticZOrder,
         ..RenderOptions::default()
     };
     let base = match pipeline {

@@ -199,7 +199,7 @@ pub struct EngineArgs {
     /// Software prefetch of upcoming bricks: on or off.
     #[arg(long, value_name = "on|off")]
     pub prefetch: Option<String>,
-    /// Tile assignment: static (Z order, the paper) or dynamic.
+    /// Tile assignment: dynamic (a shared queue, default) or static (Z order, the paper).
     #[arg(long, value_name = "static|dynamic")]
     pub assignment: Option<String>,
     /// Pipeline: split (producer and consumer threads) or fused.

@@ -137,6 +137,13 @@ fn configs(threads: usize) -> Vec<(&'static str, RenderOptions)> {
             }),
         ),
         (
+            "stream-static",
+            s(RenderOptions {
+                assignment: Assignment::StaticZOrder,
+                ..base.clone()
+            }),
+        ),
+        (
             "stream-leaf4",
             s(RenderOptions {
                 leaf_size: 4,

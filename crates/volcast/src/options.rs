@@ -170,7 +170,9 @@ impl Default for RenderOptions {
             // Measured: software prefetch is 0–3.5 % slower than the hardware
             // prefetcher alone here (docs/performance.md); the paper's technique is opt-in.
             prefetch: false,
-            assignment: Assignment::StaticZOrder,
+            // Measured: a shared tile queue is 2–5 % faster than the paper's static
+            // Z-order split on whole frames (docs/performance.md); static is opt-in.
+            assignment: Assignment::Dynamic,
             pipeline: Pipeline::Fused,
             producers: 1,
             simd: SimdChoice::Auto,
