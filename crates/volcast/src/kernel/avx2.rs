@@ -352,6 +352,133 @@ unsafe fn block_keep(
     _mm256_and_si256(m, _mm256_cmpeq_epi32(_mm256_and_si256(bit, one), one))
 }
 
+/// Whether [`early_rows`] cannot serve these lanes: not 8-bit linear data, or a cell
+/// within one voxel of a face (then `shade` takes the general path).
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+fn grad_is_slow<const K: u8>(g: &Geo, m: Mask, c: [__m256i; 3]) -> bool {
+    if K != U8 || g.shape.is_some() || g.tables.is_some() {
+        return true;
+    }
+    let one = _mm256_set1_epi32(1);
+    (0..3).any(|a| {
+        let low = _mm256_cmpgt_epi32(one, c[a]);
+        let high = _mm256_cmpgt_epi32(c[a], _mm256_sub_epi32(g.cmax[a], one));
+        bits(_mm256_and_si256(m, _mm256_or_si256(low, high))) != 0
+    })
+}
+
+/// One 32-bit word per lane at byte offset `o` (8-bit data).
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+unsafe fn row(g: &Geo, m: Mask, o: __m256i) -> __m256i {
+    _mm256_mask_i32gather_epi32::<1>(_mm256_setzero_si256(), g.ptr as *const _, o, m)
+}
+
+/// The four rows of the cells at `off` read one voxel early (bytes x−1 … x+2 of rows
+/// (y, z), (y+1, z), (y, z+1), (y+1, z+1)): they give the value and, with eight more
+/// rows, the central differences, as in the AVX-512 path.
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+unsafe fn early_rows(g: &Geo, m: Mask, off: __m256i) -> [__m256i; 4] {
+    let base = _mm256_sub_epi32(off, g.dx);
+    [
+        row(g, m, base),
+        row(g, m, _mm256_add_epi32(base, g.dy)),
+        row(g, m, _mm256_add_epi32(base, g.dz)),
+        row(g, m, _mm256_add_epi32(base, g.dyz)),
+    ]
+}
+
+/// Byte `k` of each lane, as f32.
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+fn byte_f32(w: __m256i, k: i32) -> __m256 {
+    _mm256_cvtepi32_ps(_mm256_and_si256(
+        _mm256_srlv_epi32(w, _mm256_set1_epi32(8 * k)),
+        _mm256_set1_epi32(0xFF),
+    ))
+}
+
+/// A row interpolated along x at weight `fx` from its bytes `k` and `k + 1`.
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+fn along_x(w: __m256i, k: i32, fx: __m256) -> __m256 {
+    lerp(byte_f32(w, k), byte_f32(w, k + 1), fx)
+}
+
+/// Bilinear in (y, z) of four values at weights `f[1]`, `f[2]`.
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+fn bilerp(a: __m256, b: __m256, c: __m256, d: __m256, f: [__m256; 3]) -> __m256 {
+    lerp(lerp(a, b, f[1]), lerp(c, d, f[1]), f[2])
+}
+
+/// The trilinear value from [`early_rows`] (the same arithmetic as [`trilinear`]).
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+fn value_from_rows(r: [__m256i; 4], f: [__m256; 3]) -> __m256 {
+    bilerp(
+        along_x(r[0], 1, f[0]),
+        along_x(r[1], 1, f[0]),
+        along_x(r[2], 1, f[0]),
+        along_x(r[3], 1, f[0]),
+        f,
+    )
+}
+
+/// Central differences `T(p + e_a) − T(p − e_a)` from the cells' [`early_rows`] and
+/// eight more rows (y − 1, y + 2 and z − 1, z + 2).
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+unsafe fn differences_u8_linear(
+    g: &Geo,
+    m: Mask,
+    off: __m256i,
+    r: [__m256i; 4],
+    f: [__m256; 3],
+) -> [__m256; 3] {
+    let at = |dy: i32, dz: i32| {
+        let o = _mm256_add_epi32(
+            off,
+            _mm256_add_epi32(
+                _mm256_mullo_epi32(g.dy, _mm256_set1_epi32(dy)),
+                _mm256_mullo_epi32(g.dz, _mm256_set1_epi32(dz)),
+            ),
+        );
+        row(g, m, o)
+    };
+    let fx = f[0];
+    let x = [0, 1, 2, 3].map(|i| along_x(r[i], 1, fx));
+    let gx = _mm256_sub_ps(
+        bilerp(
+            along_x(r[0], 2, fx),
+            along_x(r[1], 2, fx),
+            along_x(r[2], 2, fx),
+            along_x(r[3], 2, fx),
+            f,
+        ),
+        bilerp(
+            along_x(r[0], 0, fx),
+            along_x(r[1], 0, fx),
+            along_x(r[2], 0, fx),
+            along_x(r[3], 0, fx),
+            f,
+        ),
+    );
+    let (ym0, ym1, yp0, yp1) = (at(-1, 0), at(-1, 1), at(2, 0), at(2, 1));
+    let gy = _mm256_sub_ps(
+        bilerp(x[1], along_x(yp0, 0, fx), x[3], along_x(yp1, 0, fx), f),
+        bilerp(along_x(ym0, 0, fx), x[0], along_x(ym1, 0, fx), x[2], f),
+    );
+    let (zm0, zm1, zp0, zp1) = (at(0, -1), at(1, -1), at(0, 2), at(1, 2));
+    let gz = _mm256_sub_ps(
+        bilerp(x[2], x[3], along_x(zp0, 0, fx), along_x(zp1, 0, fx), f),
+        bilerp(along_x(zm0, 0, fx), along_x(zm1, 0, fx), x[0], x[1], f),
+    );
+    [gx, gy, gz]
+}
+
 #[target_feature(enable = "avx2,fma")]
 #[inline]
 #[allow(clippy::too_many_arguments)]
@@ -365,11 +492,18 @@ unsafe fn shade<const K: u8>(
     f: [__m256; 3],
     to_eye: [__m256; 3],
     rgb: [__m256; 3],
+    rows: Option<(__m256i, [__m256i; 4])>,
 ) -> [__m256; 3] {
     let light = sh.light.as_ref().expect("shade only with lighting");
     let one = _mm256_set1_ps(1.0);
     let mut grad = [_mm256_setzero_ps(); 3];
-    for a in 0..3 {
+    if let Some((off, r)) = rows {
+        let d = differences_u8_linear(g, m, off, r, f);
+        for a in 0..3 {
+            grad[a] = _mm256_mul_ps(d[a], _mm256_set1_ps(sh.grad_scale[a]));
+        }
+    }
+    for a in (0..3).filter(|_| rows.is_none()) {
         let mut val = [_mm256_setzero_ps(); 2];
         for (s, sign) in [1.0f32, -1.0].into_iter().enumerate() {
             let (ca, fa) = cell(
@@ -409,12 +543,32 @@ unsafe fn shade<const K: u8>(
     let litf = _mm256_castsi256_ps(lit);
     let abs = _mm256_castsi256_ps(_mm256_set1_epi32(0x7FFF_FFFF));
     let cos = _mm256_and_ps(_mm256_and_ps(_mm256_div_ps(dot, len), abs), litf);
-    let (pi, pw) = table_pos(
-        _mm256_mul_ps(cos, _mm256_set1_ps(light.pow_scale)),
-        light.pow_scale,
-        (light.pow.len() - 3) as i32,
-    );
-    let spec = lookup(lit, pi, pw, light.pow.as_ptr());
+    let spec = match light.whole_shininess {
+        Some(e) => {
+            // c^e by square-and-multiply on c clamped to [0, 1] (the table's domain).
+            let mut base = _mm256_min_ps(cos, one);
+            let mut acc = one;
+            let mut e = e;
+            while e > 0 {
+                if e & 1 == 1 {
+                    acc = _mm256_mul_ps(acc, base);
+                }
+                e >>= 1;
+                if e > 0 {
+                    base = _mm256_mul_ps(base, base);
+                }
+            }
+            _mm256_and_ps(acc, litf)
+        }
+        None => {
+            let (pi, pw) = table_pos(
+                _mm256_mul_ps(cos, _mm256_set1_ps(light.pow_scale)),
+                light.pow_scale,
+                (light.pow.len() - 3) as i32,
+            );
+            lookup(lit, pi, pw, light.pow.as_ptr())
+        }
+    };
     let diff = _mm256_blendv_ps(one, cos, litf);
     let k = _mm256_fmadd_ps(
         _mm256_set1_ps(light.diffuse),
@@ -540,7 +694,15 @@ unsafe fn run<const K: u8>(
             }
         }
         out.evaluated += bits(m).count_ones();
-        let value = trilinear::<K>(g, v, m, offset(g, m, c), f);
+        let off = offset(g, m, c);
+        // Shaded 8-bit linear batches read the cells' rows one voxel early: the same four
+        // gathers give the value (bytes 1, 2) and half the gradient (bytes 0…3).
+        let rows = (K == U8 && dvr && sh.light.is_some() && !grad_is_slow::<K>(g, m, c))
+            .then(|| early_rows(g, m, off));
+        let value = match rows {
+            Some(r) => value_from_rows(r, f),
+            None => trilinear::<K>(g, v, m, off, f),
+        };
         if !dvr {
             best = _mm256_blendv_ps(best, _mm256_max_ps(value, best), _mm256_castsi256_ps(m));
             continue;
@@ -560,7 +722,7 @@ unsafe fn run<const K: u8>(
         }
         let mut rgb = lookup_rgb(am, ti, tw, sh.rgb10.as_ptr());
         if sh.light.is_some() {
-            rgb = shade::<K>(sh, g, v, am, p, c, f, to_eye, rgb);
+            rgb = shade::<K>(sh, g, v, am, p, c, f, to_eye, rgb, rows.map(|r| (off, r)));
         }
         let amf = _mm256_castsi256_ps(am);
         let a = _mm256_and_ps(alpha, amf);
