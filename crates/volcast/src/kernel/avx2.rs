@@ -652,12 +652,23 @@ unsafe fn run<const K: u8>(
     let lo = _mm256_set1_ps(sh.lo);
     let scale = _mm256_set1_ps(sh.scale);
     let dvr = sh.mode == Mode::Dvr;
+    let lanes = _mm256_cvtepi32_ps(iota);
     loop {
-        let n = it.fill(&mut idx);
-        if n == 0 {
-            break;
-        }
-        let base = idx[0];
+        // Mostly the next eight samples are consecutive: no index list needed.
+        let (n, base, rel) = match it.run_of(W as u32) {
+            Some(first) => (W, first, lanes),
+            None => {
+                let n = it.fill(&mut idx);
+                if n == 0 {
+                    break;
+                }
+                let rel = _mm256_cvtepi32_ps(_mm256_sub_epi32(
+                    _mm256_loadu_si256(idx.as_ptr() as *const _),
+                    _mm256_set1_epi32(idx[0] as i32),
+                ));
+                (n, idx[0], rel)
+            }
+        };
         let mut m = _mm256_cmpgt_epi32(_mm256_set1_epi32(n as i32), iota);
         let b = ray.point(sh, base);
         let pb = [b[0] as f32, b[1] as f32, b[2] as f32];
@@ -666,10 +677,6 @@ unsafe fn run<const K: u8>(
                 prefetch(g, v, ray, pb, base, j);
             }
         }
-        let rel = _mm256_cvtepi32_ps(_mm256_sub_epi32(
-            _mm256_loadu_si256(idx.as_ptr() as *const _),
-            _mm256_set1_epi32(base as i32),
-        ));
         let p = [0, 1, 2].map(|a| _mm256_fmadd_ps(rel, d[a], _mm256_set1_ps(pb[a])));
         let (cx, fx) = cell(p[0], g.top[0], g.cmax[0]);
         let (cy, fy) = cell(p[1], g.top[1], g.cmax[1]);
