@@ -252,6 +252,46 @@ fn configs(threads: usize) -> Vec<(&'static str, RenderOptions)> {
             }),
         ),
         (
+            "stream-brick8",
+            s(RenderOptions {
+                bricked: true,
+                brick_size: 8,
+                ..base.clone()
+            }),
+        ),
+        (
+            "stream-brick16",
+            s(RenderOptions {
+                bricked: true,
+                brick_size: 16,
+                ..base.clone()
+            }),
+        ),
+        (
+            "stream-brick64",
+            s(RenderOptions {
+                bricked: true,
+                brick_size: 64,
+                ..base.clone()
+            }),
+        ),
+        (
+            "stream-brick16-pf",
+            s(RenderOptions {
+                bricked: true,
+                brick_size: 16,
+                prefetch: true,
+                ..base.clone()
+            }),
+        ),
+        (
+            "stream-gather",
+            s(RenderOptions {
+                hardware_gather: true,
+                ..base.clone()
+            }),
+        ),
+        (
             "stream-avx2",
             s(RenderOptions {
                 simd: volcast::options::SimdChoice::Avx2,
@@ -453,10 +493,10 @@ fn main() {
                 times.push(t.elapsed().as_secs_f64() * 1e3);
                 if verbose {
                     eprintln!(
-                        "{name} {tf}: {:.1} ms prod {:?} cons {:?} wait {:?} rays {} frusta {} segs {} samples {} skipped {} early {} occ {}/{}",
-                        s.frame_ms, s.producer_busy_ms, s.consumer_busy_ms, s.consumer_wait_ms,
+                        "{name} {tf}: {:.1} ms setup {:.3} prod {:?} cons {:?} wait {:?} rays {} frusta {} segs {} samples {} skipped {} blockskip {} early {} occ {}/{}",
+                        s.frame_ms, s.setup_ms, s.producer_busy_ms, s.consumer_busy_ms, s.consumer_wait_ms,
                         s.rays_traversed, s.frusta_traversed, s.segments, s.samples_evaluated,
-                        s.samples_skipped_by_hash, s.rays_terminated_early, s.occupied_leaves, s.leaves
+                        s.samples_skipped_by_hash, s.samples_skipped_by_blocks, s.rays_terminated_early, s.occupied_leaves, s.leaves
                     );
                 }
                 ks.push(s.k_used);

@@ -45,8 +45,8 @@ struct Geo {
 /// Renders one ray.
 ///
 /// # Safety
-/// The CPU must support AVX2 and FMA.
-#[target_feature(enable = "avx2,fma")]
+/// The CPU must support AVX2, FMA, POPCNT and BMI1.
+#[target_feature(enable = "avx2,fma,popcnt,bmi1")]
 pub(crate) unsafe fn render(
     sh: &Shared,
     v: &View,
@@ -100,13 +100,13 @@ pub(crate) unsafe fn render(
     }
 }
 
-#[target_feature(enable = "avx2,fma")]
+#[target_feature(enable = "avx2,fma,popcnt,bmi1")]
 #[inline]
 fn bits(m: Mask) -> u32 {
     _mm256_movemask_ps(_mm256_castsi256_ps(m)) as u32
 }
 
-#[target_feature(enable = "avx2,fma")]
+#[target_feature(enable = "avx2,fma,popcnt,bmi1")]
 #[inline]
 fn cell(x: __m256, top: __m256, cmax: __m256i) -> (__m256i, __m256) {
     // max first: a NaN position becomes 0 (and stays inside the volume).
@@ -116,13 +116,13 @@ fn cell(x: __m256, top: __m256, cmax: __m256i) -> (__m256i, __m256) {
     (i, _mm256_sub_ps(xc, _mm256_cvtepi32_ps(i)))
 }
 
-#[target_feature(enable = "avx2,fma")]
+#[target_feature(enable = "avx2,fma,popcnt,bmi1")]
 #[inline]
 unsafe fn gather_u32(m: Mask, idx: __m256i, table: *const u32) -> __m256i {
     _mm256_mask_i32gather_epi32::<4>(_mm256_setzero_si256(), table as *const _, idx, m)
 }
 
-#[target_feature(enable = "avx2,fma")]
+#[target_feature(enable = "avx2,fma,popcnt,bmi1")]
 #[inline]
 unsafe fn gather_f32(m: Mask, idx: __m256i, table: *const f32) -> __m256 {
     _mm256_mask_i32gather_ps::<4>(
@@ -133,7 +133,7 @@ unsafe fn gather_f32(m: Mask, idx: __m256i, table: *const f32) -> __m256 {
     )
 }
 
-#[target_feature(enable = "avx2,fma")]
+#[target_feature(enable = "avx2,fma,popcnt,bmi1")]
 #[inline]
 unsafe fn offset(g: &Geo, m: Mask, c: [__m256i; 3]) -> __m256i {
     if let Some((shift, low, stride, row)) = g.shape {
@@ -160,7 +160,7 @@ unsafe fn offset(g: &Geo, m: Mask, c: [__m256i; 3]) -> __m256i {
     }
 }
 
-#[target_feature(enable = "avx2,fma")]
+#[target_feature(enable = "avx2,fma,popcnt,bmi1")]
 #[inline]
 unsafe fn pair<const K: u8>(g: &Geo, m: Mask, off: __m256i) -> (__m256, __m256) {
     let z = _mm256_setzero_si256();
@@ -197,13 +197,13 @@ unsafe fn pair<const K: u8>(g: &Geo, m: Mask, off: __m256i) -> (__m256, __m256) 
     }
 }
 
-#[target_feature(enable = "avx2,fma")]
+#[target_feature(enable = "avx2,fma,popcnt,bmi1")]
 #[inline]
 fn lerp(a: __m256, b: __m256, w: __m256) -> __m256 {
     _mm256_fmadd_ps(_mm256_sub_ps(b, a), w, a)
 }
 
-#[target_feature(enable = "avx2,fma")]
+#[target_feature(enable = "avx2,fma,popcnt,bmi1")]
 #[inline]
 unsafe fn trilinear<const K: u8>(
     g: &Geo,
@@ -230,7 +230,7 @@ unsafe fn trilinear<const K: u8>(
 }
 
 #[cold]
-#[target_feature(enable = "avx2,fma")]
+#[target_feature(enable = "avx2,fma,popcnt,bmi1")]
 unsafe fn trilinear_cold(v: &View, m: Mask, off: __m256i, f: [__m256; 3]) -> __m256 {
     let mut o = [0i32; W];
     let mut w = [[0f32; W]; 3];
@@ -248,7 +248,7 @@ unsafe fn trilinear_cold(v: &View, m: Mask, off: __m256i, f: [__m256; 3]) -> __m
     _mm256_loadu_ps(out.as_ptr())
 }
 
-#[target_feature(enable = "avx2,fma")]
+#[target_feature(enable = "avx2,fma,popcnt,bmi1")]
 #[inline]
 fn table_pos(x: __m256, top: f32, imax: i32) -> (__m256i, __m256) {
     let x = _mm256_min_ps(_mm256_max_ps(x, _mm256_setzero_ps()), _mm256_set1_ps(top));
@@ -257,7 +257,7 @@ fn table_pos(x: __m256, top: f32, imax: i32) -> (__m256i, __m256) {
     (i, _mm256_sub_ps(x, _mm256_cvtepi32_ps(i)))
 }
 
-#[target_feature(enable = "avx2,fma")]
+#[target_feature(enable = "avx2,fma,popcnt,bmi1")]
 #[inline]
 unsafe fn lookup(m: Mask, i: __m256i, w: __m256, t: *const f32) -> __m256 {
     let a = gather_f32(m, i, t);
@@ -267,7 +267,7 @@ unsafe fn lookup(m: Mask, i: __m256i, w: __m256, t: *const f32) -> __m256 {
 
 /// Entries `i` and `i + 1` of a 32-bit table with two 64-bit gathers (half the element
 /// loads of two 32-bit gathers), split into (entry i, entry i + 1).
-#[target_feature(enable = "avx2,fma")]
+#[target_feature(enable = "avx2,fma,popcnt,bmi1")]
 #[inline]
 unsafe fn gather_pairs(m: Mask, i: __m256i, t: *const u32) -> (__m256, __m256) {
     let z = _mm256_setzero_si256();
@@ -284,7 +284,7 @@ unsafe fn gather_pairs(m: Mask, i: __m256i, t: *const u32) -> (__m256, __m256) {
     )
 }
 
-#[target_feature(enable = "avx2,fma")]
+#[target_feature(enable = "avx2,fma,popcnt,bmi1")]
 #[inline]
 unsafe fn lookup_alpha(m: Mask, i: __m256i, w: __m256, t: *const f32) -> __m256 {
     let (a, b) = gather_pairs(m, i, t as *const u32);
@@ -292,7 +292,7 @@ unsafe fn lookup_alpha(m: Mask, i: __m256i, w: __m256, t: *const f32) -> __m256 
 }
 
 /// Straight colour from the packed 10-10-10 table.
-#[target_feature(enable = "avx2,fma")]
+#[target_feature(enable = "avx2,fma,popcnt,bmi1")]
 #[inline]
 unsafe fn lookup_rgb(m: Mask, i: __m256i, w: __m256, t: *const u32) -> [__m256; 3] {
     let (a, b) = gather_pairs(m, i, t);
@@ -308,7 +308,7 @@ unsafe fn lookup_rgb(m: Mask, i: __m256i, w: __m256, t: *const u32) -> [__m256; 
     [0, 10, 20].map(|s| _mm256_mul_ps(lerp(ch(a, s), ch(b, s), w), unit))
 }
 
-#[target_feature(enable = "avx2,fma")]
+#[target_feature(enable = "avx2,fma,popcnt,bmi1")]
 #[inline]
 unsafe fn filter_keep(f: &Filter, m: Mask, c: [__m256i; 3]) -> Mask {
     let t = &f.tables.h;
@@ -331,7 +331,7 @@ unsafe fn filter_keep(f: &Filter, m: Mask, c: [__m256i; 3]) -> Mask {
 }
 
 /// Lanes of `m` whose cells `c` lie in a block the mask keeps.
-#[target_feature(enable = "avx2,fma")]
+#[target_feature(enable = "avx2,fma,popcnt,bmi1")]
 #[inline]
 unsafe fn block_keep(
     m: Mask,
@@ -354,7 +354,7 @@ unsafe fn block_keep(
 
 /// Whether [`early_rows`] cannot serve these lanes: not 8-bit linear data, or a cell
 /// within one voxel of a face (then `shade` takes the general path).
-#[target_feature(enable = "avx2,fma")]
+#[target_feature(enable = "avx2,fma,popcnt,bmi1")]
 #[inline]
 fn grad_is_slow<const K: u8>(g: &Geo, m: Mask, c: [__m256i; 3]) -> bool {
     if K != U8 || g.shape.is_some() || g.tables.is_some() {
@@ -369,7 +369,7 @@ fn grad_is_slow<const K: u8>(g: &Geo, m: Mask, c: [__m256i; 3]) -> bool {
 }
 
 /// One 32-bit word per lane at byte offset `o` (8-bit data).
-#[target_feature(enable = "avx2,fma")]
+#[target_feature(enable = "avx2,fma,popcnt,bmi1")]
 #[inline]
 unsafe fn row(g: &Geo, m: Mask, o: __m256i) -> __m256i {
     _mm256_mask_i32gather_epi32::<1>(_mm256_setzero_si256(), g.ptr as *const _, o, m)
@@ -378,7 +378,7 @@ unsafe fn row(g: &Geo, m: Mask, o: __m256i) -> __m256i {
 /// The four rows of the cells at `off` read one voxel early (bytes x−1 … x+2 of rows
 /// (y, z), (y+1, z), (y, z+1), (y+1, z+1)): they give the value and, with eight more
 /// rows, the central differences, as in the AVX-512 path.
-#[target_feature(enable = "avx2,fma")]
+#[target_feature(enable = "avx2,fma,popcnt,bmi1")]
 #[inline]
 unsafe fn early_rows(g: &Geo, m: Mask, off: __m256i) -> [__m256i; 4] {
     let base = _mm256_sub_epi32(off, g.dx);
@@ -391,7 +391,7 @@ unsafe fn early_rows(g: &Geo, m: Mask, off: __m256i) -> [__m256i; 4] {
 }
 
 /// Byte `k` of each lane, as f32.
-#[target_feature(enable = "avx2,fma")]
+#[target_feature(enable = "avx2,fma,popcnt,bmi1")]
 #[inline]
 fn byte_f32(w: __m256i, k: i32) -> __m256 {
     _mm256_cvtepi32_ps(_mm256_and_si256(
@@ -401,21 +401,21 @@ fn byte_f32(w: __m256i, k: i32) -> __m256 {
 }
 
 /// A row interpolated along x at weight `fx` from its bytes `k` and `k + 1`.
-#[target_feature(enable = "avx2,fma")]
+#[target_feature(enable = "avx2,fma,popcnt,bmi1")]
 #[inline]
 fn along_x(w: __m256i, k: i32, fx: __m256) -> __m256 {
     lerp(byte_f32(w, k), byte_f32(w, k + 1), fx)
 }
 
 /// Bilinear in (y, z) of four values at weights `f[1]`, `f[2]`.
-#[target_feature(enable = "avx2,fma")]
+#[target_feature(enable = "avx2,fma,popcnt,bmi1")]
 #[inline]
 fn bilerp(a: __m256, b: __m256, c: __m256, d: __m256, f: [__m256; 3]) -> __m256 {
     lerp(lerp(a, b, f[1]), lerp(c, d, f[1]), f[2])
 }
 
 /// The trilinear value from [`early_rows`] (the same arithmetic as [`trilinear`]).
-#[target_feature(enable = "avx2,fma")]
+#[target_feature(enable = "avx2,fma,popcnt,bmi1")]
 #[inline]
 fn value_from_rows(r: [__m256i; 4], f: [__m256; 3]) -> __m256 {
     bilerp(
@@ -429,7 +429,7 @@ fn value_from_rows(r: [__m256i; 4], f: [__m256; 3]) -> __m256 {
 
 /// Central differences `T(p + e_a) − T(p − e_a)` from the cells' [`early_rows`] and
 /// eight more rows (y − 1, y + 2 and z − 1, z + 2).
-#[target_feature(enable = "avx2,fma")]
+#[target_feature(enable = "avx2,fma,popcnt,bmi1")]
 #[inline]
 unsafe fn differences_u8_linear(
     g: &Geo,
@@ -479,7 +479,7 @@ unsafe fn differences_u8_linear(
     [gx, gy, gz]
 }
 
-#[target_feature(enable = "avx2,fma")]
+#[target_feature(enable = "avx2,fma,popcnt,bmi1")]
 #[inline]
 #[allow(clippy::too_many_arguments)]
 unsafe fn shade<const K: u8>(
@@ -580,13 +580,13 @@ unsafe fn shade<const K: u8>(
 }
 
 /// Lanes moved up by `k` (index vector `idx`), the lowest `k` filled with ones.
-#[target_feature(enable = "avx2,fma")]
+#[target_feature(enable = "avx2,fma,popcnt,bmi1")]
 #[inline]
 fn shift_up<const BLEND: i32>(x: __m256, idx: __m256i, one: __m256) -> __m256 {
     _mm256_blend_ps::<BLEND>(_mm256_permutevar8x32_ps(x, idx), one)
 }
 
-#[target_feature(enable = "avx2,fma")]
+#[target_feature(enable = "avx2,fma,popcnt,bmi1")]
 #[inline]
 unsafe fn prefetch(g: &Geo, v: &View, ray: &RaySetup, pb: [f32; 3], base: u32, j: u32) {
     let r = j.wrapping_sub(base) as f32;
@@ -606,7 +606,7 @@ unsafe fn prefetch(g: &Geo, v: &View, ray: &RaySetup, pb: [f32; 3], base: u32, j
     }
 }
 
-#[target_feature(enable = "avx2,fma")]
+#[target_feature(enable = "avx2,fma,popcnt,bmi1")]
 #[inline]
 fn hsum(x: __m256) -> f32 {
     let s = _mm_add_ps(_mm256_castps256_ps128(x), _mm256_extractf128_ps::<1>(x));
@@ -615,7 +615,7 @@ fn hsum(x: __m256) -> f32 {
     _mm_cvtss_f32(s)
 }
 
-#[target_feature(enable = "avx2,fma")]
+#[target_feature(enable = "avx2,fma,popcnt,bmi1")]
 #[inline]
 fn hmax(x: __m256) -> f32 {
     let s = _mm_max_ps(_mm256_castps256_ps128(x), _mm256_extractf128_ps::<1>(x));
@@ -624,7 +624,7 @@ fn hmax(x: __m256) -> f32 {
     _mm_cvtss_f32(s)
 }
 
-#[target_feature(enable = "avx2,fma")]
+#[target_feature(enable = "avx2,fma,popcnt,bmi1")]
 #[inline]
 unsafe fn run<const K: u8>(
     sh: &Shared,

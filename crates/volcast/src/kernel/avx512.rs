@@ -1,8 +1,11 @@
 //! The AVX-512 path: 16 samples at once.
 //!
-//! Voxels are fetched with 32-bit gathers in their native type; for 8- and 16-bit data
-//! one gather returns both x-neighbours of a cell corner (they are adjacent in either
-//! layout), so a trilinear sample costs four gathers. Compositing is a prefix product of
+//! Voxels are fetched as 32-bit words in their native type; for 8- and 16-bit data one
+//! word holds both x-neighbours of a cell corner (they are adjacent in either layout), so
+//! a trilinear sample costs four row reads. The rows are read by sixteen scalar loads
+//! per batch rather than one hardware gather, which measured faster on Zen 4
+//! (`RenderOptions::hardware_gather` switches back); tables and masks are gathered.
+//! Compositing is a prefix product of
 //! the transmittances over the 16 lanes (a scan, four shuffles), so the colour of a
 //! batch is accumulated without leaving the vector registers.
 
@@ -43,13 +46,15 @@ struct Geo {
     ptr: *const u8,
     /// The block mask's words and its x and x·y block strides.
     blocks: Option<(*const u32, __m512i, __m512i)>,
+    /// Voxel rows by hardware gathers (`RenderOptions::hardware_gather`).
+    gather: bool,
 }
 
 /// Renders one ray.
 ///
 /// # Safety
-/// The CPU must support AVX-512F, AVX2 and FMA.
-#[target_feature(enable = "avx512f,avx2,fma")]
+/// The CPU must support AVX-512F, AVX2, FMA, POPCNT and BMI1.
+#[target_feature(enable = "avx512f,avx2,fma,popcnt,bmi1")]
 pub(crate) unsafe fn render(
     sh: &Shared,
     v: &View,
@@ -94,6 +99,7 @@ pub(crate) unsafe fn render(
                 seti(b.blocks[0] * b.blocks[1]),
             )
         }),
+        gather: sh.hardware_gather,
     };
     match kind {
         U8 => run::<U8>(sh, v, &geo, ray, ranges, filter),
@@ -104,7 +110,7 @@ pub(crate) unsafe fn render(
 }
 
 /// Lower cell corner and weight along one axis (clamped as `interp::trilinear`).
-#[target_feature(enable = "avx512f,avx2,fma")]
+#[target_feature(enable = "avx512f,avx2,fma,popcnt,bmi1")]
 #[inline]
 fn cell(x: __m512, top: __m512, cmax: __m512i) -> (__m512i, __m512) {
     // max first: a NaN position becomes 0 (and stays inside the volume).
@@ -114,20 +120,20 @@ fn cell(x: __m512, top: __m512, cmax: __m512i) -> (__m512i, __m512) {
     (i, _mm512_sub_ps(xc, _mm512_cvtepi32_ps(i)))
 }
 
-#[target_feature(enable = "avx512f,avx2,fma")]
+#[target_feature(enable = "avx512f,avx2,fma,popcnt,bmi1")]
 #[inline]
 unsafe fn gather_u32(m: __mmask16, idx: __m512i, table: *const u32) -> __m512i {
     _mm512_mask_i32gather_epi32::<4>(_mm512_setzero_si512(), m, idx, table as *const _)
 }
 
-#[target_feature(enable = "avx512f,avx2,fma")]
+#[target_feature(enable = "avx512f,avx2,fma,popcnt,bmi1")]
 #[inline]
 unsafe fn gather_f32(m: __mmask16, idx: __m512i, table: *const f32) -> __m512 {
     _mm512_mask_i32gather_ps::<4>(_mm512_setzero_ps(), m, idx, table as *const _)
 }
 
 /// Offset of the lower corner of cells `(i, j, k)`.
-#[target_feature(enable = "avx512f,avx2,fma")]
+#[target_feature(enable = "avx512f,avx2,fma,popcnt,bmi1")]
 #[inline]
 unsafe fn offset(g: &Geo, m: __mmask16, c: [__m512i; 3]) -> __m512i {
     if let Some((shift, low, stride, row)) = g.shape {
@@ -154,14 +160,52 @@ unsafe fn offset(g: &Geo, m: __mmask16, c: [__m512i; 3]) -> __m512i {
     }
 }
 
+#[repr(align(64))]
+struct Lanes([u32; W]);
+
+/// A 32-bit word at byte `S · off` of `ptr` for every lane of `m` (0 in the others),
+/// read by sixteen scalar loads: on Zen 4 they issue faster than one 16-lane gather
+/// (whole frames 3–8 % faster in setting (a) and 3–14 % in (b), side by side). Inactive
+/// lanes read what the first active lane reads, so no address outside the gather's is
+/// touched.
+#[target_feature(enable = "avx512f,avx2,fma,popcnt,bmi1")]
+#[inline]
+unsafe fn loads_u32<const S: i32>(m: __mmask16, off: __m512i, ptr: *const u8) -> __m512i {
+    if m == 0 {
+        return _mm512_setzero_si512();
+    }
+    let first = _mm512_permutexvar_epi32(_mm512_set1_epi32(m.trailing_zeros() as i32), off);
+    let mut o = Lanes([0; W]);
+    _mm512_store_si512(
+        o.0.as_mut_ptr() as *mut _,
+        _mm512_mask_mov_epi32(first, m, off),
+    );
+    let mut r = Lanes([0; W]);
+    for (dst, &at) in r.0.iter_mut().zip(&o.0) {
+        *dst = (ptr.add(S as usize * at as usize) as *const u32).read_unaligned();
+    }
+    _mm512_maskz_mov_epi32(m, _mm512_load_si512(r.0.as_ptr() as *const _))
+}
+
+/// A 32-bit word at byte `S · off` for the lanes of `m`: by gather or by scalar loads.
+#[target_feature(enable = "avx512f,avx2,fma,popcnt,bmi1")]
+#[inline]
+unsafe fn row_word<const S: i32>(g: &Geo, m: __mmask16, off: __m512i) -> __m512i {
+    if g.gather {
+        let z = _mm512_setzero_si512();
+        _mm512_mask_i32gather_epi32::<S>(z, m, off, g.ptr as *const _)
+    } else {
+        loads_u32::<S>(m, off, g.ptr)
+    }
+}
+
 /// The two x-neighbours of a corner row starting at `off` (both layouts keep them adjacent).
-#[target_feature(enable = "avx512f,avx2,fma")]
+#[target_feature(enable = "avx512f,avx2,fma,popcnt,bmi1")]
 #[inline]
 unsafe fn pair<const K: u8>(g: &Geo, m: __mmask16, off: __m512i) -> (__m512, __m512) {
-    let z = _mm512_setzero_si512();
     match K {
         U8 => {
-            let w = _mm512_mask_i32gather_epi32::<1>(z, m, off, g.ptr as *const _);
+            let w = row_word::<1>(g, m, off);
             let ff = _mm512_set1_epi32(0xFF);
             (
                 _mm512_cvtepi32_ps(_mm512_and_si512(w, ff)),
@@ -169,14 +213,14 @@ unsafe fn pair<const K: u8>(g: &Geo, m: __mmask16, off: __m512i) -> (__m512, __m
             )
         }
         U16 => {
-            let w = _mm512_mask_i32gather_epi32::<2>(z, m, off, g.ptr as *const _);
+            let w = row_word::<2>(g, m, off);
             (
                 _mm512_cvtepi32_ps(_mm512_and_si512(w, _mm512_set1_epi32(0xFFFF))),
                 _mm512_cvtepi32_ps(_mm512_srli_epi32::<16>(w)),
             )
         }
         I16 => {
-            let w = _mm512_mask_i32gather_epi32::<2>(z, m, off, g.ptr as *const _);
+            let w = row_word::<2>(g, m, off);
             (
                 _mm512_cvtepi32_ps(_mm512_srai_epi32::<16>(_mm512_slli_epi32::<16>(w))),
                 _mm512_cvtepi32_ps(_mm512_srai_epi32::<16>(w)),
@@ -192,14 +236,14 @@ unsafe fn pair<const K: u8>(g: &Geo, m: __mmask16, off: __m512i) -> (__m512, __m
     }
 }
 
-#[target_feature(enable = "avx512f,avx2,fma")]
+#[target_feature(enable = "avx512f,avx2,fma,popcnt,bmi1")]
 #[inline]
 fn lerp(a: __m512, b: __m512, w: __m512) -> __m512 {
     _mm512_fmadd_ps(_mm512_sub_ps(b, a), w, a)
 }
 
 /// Trilinear interpolation of the cells at `off` with weights `f`.
-#[target_feature(enable = "avx512f,avx2,fma")]
+#[target_feature(enable = "avx512f,avx2,fma,popcnt,bmi1")]
 #[inline]
 unsafe fn trilinear<const K: u8>(
     g: &Geo,
@@ -228,7 +272,7 @@ unsafe fn trilinear<const K: u8>(
 /// Lane by lane, for the few cells at the very end of a linear array where a 32-bit pair
 /// read would pass the end.
 #[cold]
-#[target_feature(enable = "avx512f,avx2,fma")]
+#[target_feature(enable = "avx512f,avx2,fma,popcnt,bmi1")]
 unsafe fn trilinear_cold(v: &View, m: __mmask16, off: __m512i, f: [__m512; 3]) -> __m512 {
     let mut o = [0i32; W];
     let mut w = [[0f32; W]; 3];
@@ -246,7 +290,7 @@ unsafe fn trilinear_cold(v: &View, m: __mmask16, off: __m512i, f: [__m512; 3]) -
 }
 
 /// Table lookup with linear interpolation: `(i, w)` from a clamped position.
-#[target_feature(enable = "avx512f,avx2,fma")]
+#[target_feature(enable = "avx512f,avx2,fma,popcnt,bmi1")]
 #[inline]
 fn table_pos(x: __m512, top: f32, imax: i32) -> (__m512i, __m512) {
     let x = _mm512_min_ps(_mm512_max_ps(x, _mm512_setzero_ps()), _mm512_set1_ps(top));
@@ -255,7 +299,7 @@ fn table_pos(x: __m512, top: f32, imax: i32) -> (__m512i, __m512) {
     (i, _mm512_sub_ps(x, _mm512_cvtepi32_ps(i)))
 }
 
-#[target_feature(enable = "avx512f,avx2,fma")]
+#[target_feature(enable = "avx512f,avx2,fma,popcnt,bmi1")]
 #[inline]
 unsafe fn lookup(m: __mmask16, i: __m512i, w: __m512, t: *const f32) -> __m512 {
     let a = gather_f32(m, i, t);
@@ -265,7 +309,7 @@ unsafe fn lookup(m: __mmask16, i: __m512i, w: __m512, t: *const f32) -> __m512 {
 
 /// Entries `i` and `i + 1` of a 32-bit table for 16 lanes with two 64-bit gathers
 /// (half the element loads of two 32-bit gathers), split into (entry i, entry i + 1).
-#[target_feature(enable = "avx512f,avx2,fma")]
+#[target_feature(enable = "avx512f,avx2,fma,popcnt,bmi1")]
 #[inline]
 unsafe fn gather_pairs(m: __mmask16, i: __m512i, t: *const u32) -> (__m512i, __m512i) {
     let z = _mm512_setzero_si512();
@@ -285,7 +329,7 @@ unsafe fn gather_pairs(m: __mmask16, i: __m512i, t: *const u32) -> (__m512i, __m
 }
 
 /// Opacity at table position `(i, w)`.
-#[target_feature(enable = "avx512f,avx2,fma")]
+#[target_feature(enable = "avx512f,avx2,fma,popcnt,bmi1")]
 #[inline]
 unsafe fn lookup_alpha(m: __mmask16, i: __m512i, w: __m512, t: *const f32) -> __m512 {
     let (a, b) = gather_pairs(m, i, t as *const u32);
@@ -293,7 +337,7 @@ unsafe fn lookup_alpha(m: __mmask16, i: __m512i, w: __m512, t: *const f32) -> __
 }
 
 /// Straight colour at table position `(i, w)` from the packed 10-10-10 table.
-#[target_feature(enable = "avx512f,avx2,fma")]
+#[target_feature(enable = "avx512f,avx2,fma,popcnt,bmi1")]
 #[inline]
 unsafe fn lookup_rgb(m: __mmask16, i: __m512i, w: __m512, t: *const u32) -> [__m512; 3] {
     let (a, b) = gather_pairs(m, i, t);
@@ -309,7 +353,7 @@ unsafe fn lookup_rgb(m: __mmask16, i: __m512i, w: __m512, t: *const u32) -> [__m
 }
 
 /// Slots of the refining hash for cells `c`; lanes whose bit is set.
-#[target_feature(enable = "avx512f,avx2,fma")]
+#[target_feature(enable = "avx512f,avx2,fma,popcnt,bmi1")]
 #[inline]
 unsafe fn filter_keep(f: &Filter, m: __mmask16, c: [__m512i; 3]) -> __mmask16 {
     let t = &f.tables.h;
@@ -333,7 +377,7 @@ unsafe fn filter_keep(f: &Filter, m: __mmask16, c: [__m512i; 3]) -> __mmask16 {
 /// The same as [`filter_keep`] for power-of-two leaves, looking the bit up once per run
 /// of lanes in one leaf (along a ray a batch crosses only a few leaves); batches with
 /// more than four runs use the gathers.
-#[target_feature(enable = "avx512f,avx2,fma")]
+#[target_feature(enable = "avx512f,avx2,fma,popcnt,bmi1")]
 #[inline]
 unsafe fn filter_keep_runs(f: &Filter, m: __mmask16, c: [__m512i; 3], shift: u32) -> __mmask16 {
     let count = _mm_cvtsi32_si128(shift as i32);
@@ -370,7 +414,7 @@ unsafe fn filter_keep_runs(f: &Filter, m: __mmask16, c: [__m512i; 3], shift: u32
 
 /// Whether [`differences_u8_linear`] cannot serve these lanes (then `shade` takes the
 /// general path: six clamped trilinear samples).
-#[target_feature(enable = "avx512f,avx2,fma")]
+#[target_feature(enable = "avx512f,avx2,fma,popcnt,bmi1")]
 #[inline]
 fn grad_is_slow<const K: u8>(g: &Geo, m: __mmask16, c: [__m512i; 3]) -> bool {
     if K != U8 || g.shape.is_some() || g.tables.is_some() {
@@ -389,7 +433,7 @@ fn grad_is_slow<const K: u8>(g: &Geo, m: __mmask16, c: [__m512i; 3]) -> bool {
 /// and four more rows on each side give y and z. Valid when every lane's cell is at
 /// least one voxel inside each face (no clamping; every read stays in the array);
 /// `None` otherwise.
-#[target_feature(enable = "avx512f,avx2,fma")]
+#[target_feature(enable = "avx512f,avx2,fma,popcnt,bmi1")]
 #[inline]
 unsafe fn differences_u8_linear<const K: u8>(
     g: &Geo,
@@ -401,9 +445,8 @@ unsafe fn differences_u8_linear<const K: u8>(
     if given.is_none() && grad_is_slow::<K>(g, m, c) {
         return None;
     }
-    let z = _mm512_setzero_si512();
     let ff = _mm512_set1_epi32(0xFF);
-    let row = |o: __m512i| _mm512_mask_i32gather_epi32::<1>(z, m, o, g.ptr as *const _);
+    let row = |o: __m512i| row_word::<1>(g, m, o);
     let byte = |w: __m512i, k: u32| {
         _mm512_cvtepi32_ps(_mm512_and_si512(
             _mm512_srlv_epi32(w, _mm512_set1_epi32(8 * k as i32)),
@@ -477,7 +520,7 @@ unsafe fn differences_u8_linear<const K: u8>(
 }
 
 /// Lanes of `m` whose cells `c` lie in a block the mask keeps.
-#[target_feature(enable = "avx512f,avx2,fma")]
+#[target_feature(enable = "avx512f,avx2,fma,popcnt,bmi1")]
 #[inline]
 unsafe fn block_keep(
     m: __mmask16,
@@ -498,7 +541,7 @@ unsafe fn block_keep(
 }
 
 /// `Lighting::shade` on the lanes of `m`.
-#[target_feature(enable = "avx512f,avx2,fma")]
+#[target_feature(enable = "avx512f,avx2,fma,popcnt,bmi1")]
 #[inline]
 #[allow(clippy::too_many_arguments)]
 unsafe fn shade<const K: u8>(
@@ -590,7 +633,7 @@ unsafe fn shade<const K: u8>(
     rgb.map(|c| _mm512_fmadd_ps(c, k, s))
 }
 
-#[target_feature(enable = "avx512f,avx2,fma")]
+#[target_feature(enable = "avx512f,avx2,fma,popcnt,bmi1")]
 #[inline]
 fn shift_up<const IMM: i32>(x: __m512, fill: __m512) -> __m512 {
     _mm512_castsi512_ps(_mm512_alignr_epi32::<IMM>(
@@ -601,7 +644,7 @@ fn shift_up<const IMM: i32>(x: __m512, fill: __m512) -> __m512 {
 
 /// Prefetches the cache lines that lanes 0, 4, 8 and 12 will read `PREFETCH_AHEAD`
 /// samples further along the ray (the four corner rows of each cell).
-#[target_feature(enable = "avx512f,avx2,fma")]
+#[target_feature(enable = "avx512f,avx2,fma,popcnt,bmi1")]
 #[inline]
 unsafe fn prefetch(g: &Geo, p: [__m512; 3], d: [__m512; 3], size: usize) {
     let ahead = _mm512_set1_ps(PREFETCH_AHEAD as f32);
@@ -632,7 +675,7 @@ struct Pending {
     len: usize,
 }
 
-#[target_feature(enable = "avx512f,avx2,fma")]
+#[target_feature(enable = "avx512f,avx2,fma,popcnt,bmi1")]
 #[inline]
 unsafe fn run<const K: u8>(
     sh: &Shared,
@@ -757,15 +800,16 @@ unsafe fn run<const K: u8>(
         // Shaded 8-bit linear batches read the cells' rows one voxel early: the same four
         // gathers give the value (bytes 1, 2) and half the gradient (bytes 0…3).
         let rows = if K == U8 && dvr && sh.light.is_some() && !grad_is_slow::<K>(g, m, c) {
-            let z = _mm512_setzero_si512();
             let base = _mm512_sub_epi32(off, g.dx);
-            let ptr = g.ptr as *const _;
-            Some([
-                _mm512_mask_i32gather_epi32::<1>(z, m, base, ptr),
-                _mm512_mask_i32gather_epi32::<1>(z, m, _mm512_add_epi32(base, g.dy), ptr),
-                _mm512_mask_i32gather_epi32::<1>(z, m, _mm512_add_epi32(base, g.dz), ptr),
-                _mm512_mask_i32gather_epi32::<1>(z, m, _mm512_add_epi32(base, g.dyz), ptr),
-            ])
+            Some(
+                [
+                    base,
+                    _mm512_add_epi32(base, g.dy),
+                    _mm512_add_epi32(base, g.dz),
+                    _mm512_add_epi32(base, g.dyz),
+                ]
+                .map(|o| row_word::<1>(g, m, o)),
+            )
         } else {
             None
         };
