@@ -8,7 +8,7 @@ use crate::classify::ClassificationTable;
 use crate::engine;
 use crate::frame::Frame;
 use crate::kernel::blocks::BLOCK_SIZE;
-use crate::kernel::{BlockMask, KernelContext, VolumeLayout};
+use crate::kernel::{BlockMask, KernelContext, KernelTables, VolumeLayout};
 use crate::octree::{MinMaxOctree, Occupancy};
 use crate::options::{Emptiness, EngineKind, RenderOptions};
 use crate::scene::{Mode, Scene};
@@ -66,6 +66,8 @@ pub struct Renderer {
     occ: Option<OccCache>,
     blocks: Option<(Weak<MinMaxOctree>, ClassKey, Arc<BlockMask>)>,
     layout: Option<(bool, usize, Arc<VolumeLayout>)>,
+    /// The kernel's classification and lighting tables of the last frame.
+    tables: Option<KernelTables>,
 }
 
 impl Renderer {
@@ -211,7 +213,8 @@ impl Renderer {
         let setup = Instant::now();
         let occ = self.occupancy(scene, options)?;
         let layout = self.layout(&scene.volume, options)?;
-        let kernel = KernelContext::with_layout(scene, options, &layout);
+        let kernel = KernelContext::with_tables(scene, options, &layout, self.tables.take());
+        self.tables = Some(kernel.tables());
         // The mask serves DVR and MIP (the other modes take their own path).
         let wants_blocks = options.block_mask && matches!(scene.mode, Mode::Dvr | Mode::Mip);
         let blocks = if wants_blocks {

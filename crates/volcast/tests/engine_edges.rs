@@ -330,6 +330,36 @@ fn a_new_transfer_function_reclassifies_without_rebuilding() {
 }
 
 #[test]
+fn kept_kernel_tables_follow_lighting_and_step_changes() {
+    let v = Arc::new(shepp_logan(32));
+    let cam = Camera::orbit(&v, &Orbit::default(), 40, 40).unwrap();
+    let mut kept = Renderer::new();
+    let variants = [
+        (false, 1.0),
+        (true, 1.0),
+        (true, 0.5),
+        (false, 0.5),
+        (false, 1.0),
+    ];
+    for (shaded, step) in variants {
+        let mut scene = Scene::new(v.clone(), ramp_tf());
+        scene.lighting = shaded.then(volcast::Lighting::default);
+        scene.step_voxels = step;
+        let o = opts(EngineKind::Streaming);
+        let (got, _) = kept.render(&scene, &cam, &o).unwrap();
+        let (fresh, _) = Renderer::new().render(&scene, &cam, &o).unwrap();
+        assert_eq!(
+            got, fresh,
+            "shaded {shaded}, step {step}: kept tables differ"
+        );
+        let (want, _) = kept
+            .render(&scene, &cam, &opts(EngineKind::Reference))
+            .unwrap();
+        assert!(diff(&got, &want) <= 1, "shaded {shaded}, step {step}");
+    }
+}
+
+#[test]
 fn stats_describe_the_frame() {
     let v = Arc::new(shepp_logan(32));
     let scene = Scene::new(v.clone(), preset("shepp-logan").unwrap());

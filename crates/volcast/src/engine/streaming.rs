@@ -138,9 +138,11 @@ pub(crate) fn default_threads() -> usize {
 
 pub(crate) fn blit(frame: &mut Frame, plan: &FramePlan, idx: usize, px: &[[f32; 4]]) {
     let t = plan.tiles[idx];
-    for (i, rgba) in px.iter().enumerate() {
-        let i = i as u32;
-        frame.set(t.x0 + i % t.w, t.y0 + i / t.w, *rgba);
+    let width = frame.width() as usize;
+    let pixels = frame.pixels_mut();
+    for (row, src) in px.chunks_exact(t.w as usize).enumerate() {
+        let start = (t.y0 as usize + row) * width + t.x0 as usize;
+        pixels[start..start + src.len()].copy_from_slice(src);
     }
 }
 
@@ -170,15 +172,18 @@ fn fused(
         }
         out
     };
-    if workers == 1 {
-        return vec![run(0)];
-    }
+    // The calling thread is worker 0: it starts at once, while a spawned thread takes
+    // about 0.1 ms to start here (a few percent of a small frame).
     std::thread::scope(|s| {
-        let handles: Vec<_> = (0..workers).map(|w| s.spawn(move || run(w))).collect();
-        handles
-            .into_iter()
-            .map(|h| h.join().expect("render worker panicked"))
-            .collect()
+        let run = &run;
+        let handles: Vec<_> = (1..workers).map(|w| s.spawn(move || run(w))).collect();
+        let mut outs = vec![run(0)];
+        outs.extend(
+            handles
+                .into_iter()
+                .map(|h| h.join().expect("render worker panicked")),
+        );
+        outs
     })
 }
 

@@ -14,7 +14,7 @@
 //! block mask are packed into full batches before any voxel is fetched.
 
 use std::ops::Range;
-use std::sync::OnceLock;
+use std::sync::{Arc, OnceLock};
 
 use crate::camera::Ray;
 use crate::classify::ClassificationTable;
@@ -115,12 +115,12 @@ pub(crate) struct Shared {
     pub lo: f32,
     pub scale: f32,
     /// Red, green, blue and step-corrected opacity, one array each (`LUT_SIZE` + 1).
-    pub chan: [Vec<f32>; 4],
+    pub chan: Arc<[Vec<f32>; 4]>,
     /// The colour channels packed 10-10-10 bits (`r | g << 10 | b << 20`, units of
     /// 1/1023) for the SIMD paths: one 64-bit gather fetches entries `i` and `i + 1`.
     /// The quantisation moves a composited channel by at most 0.5/1023.
-    pub rgb10: Vec<u32>,
-    pub light: Option<LightF32>,
+    pub rgb10: Arc<Vec<u32>>,
+    pub light: Option<Arc<LightF32>>,
     /// Stop once the transmittance falls to this (`1 − threshold`).
     pub t_min: Option<f32>,
     pub prefetch: bool,
@@ -326,10 +326,75 @@ enum LayoutHold<'a> {
     Borrowed(&'a VolumeLayout),
 }
 
+/// The kernel's tables for one classification (transfer function, value range, step)
+/// and lighting. Building them takes a few hundred microseconds (thousands of `powf`), a
+/// noticeable part of a small frame, so a [`crate::Renderer`] keeps them between frames
+/// that share a classification: [`KernelContext::tables`] hands them out and
+/// [`KernelContext::with_tables`] takes them back.
+#[derive(Clone)]
+pub struct KernelTables {
+    key: (
+        crate::transfer::TransferFunction,
+        (f64, f64),
+        f64,
+        Option<crate::Lighting>,
+    ),
+    table: Arc<ClassificationTable>,
+    chan: Arc<[Vec<f32>; 4]>,
+    rgb10: Arc<Vec<u32>>,
+    light: Option<Arc<LightF32>>,
+}
+
+impl KernelTables {
+    fn key_of(
+        scene: &Scene,
+    ) -> (
+        crate::transfer::TransferFunction,
+        (f64, f64),
+        f64,
+        Option<crate::Lighting>,
+    ) {
+        (
+            scene.tf.clone(),
+            scene.volume.value_range(),
+            scene.step_voxels,
+            scene.lighting,
+        )
+    }
+
+    fn build(scene: &Scene) -> KernelTables {
+        let table =
+            ClassificationTable::new(&scene.tf, scene.volume.value_range(), scene.step_voxels);
+        let mut chan: [Vec<f32>; 4] = Default::default();
+        for (c, ch) in chan.iter_mut().enumerate() {
+            ch.extend(table.entries_f32.iter().map(|e| e[c]));
+            ch.push(*ch.last().unwrap_or(&0.0));
+        }
+        let rgb10 = (0..=LUT_SIZE)
+            .map(|i| {
+                let q = |c: usize| (chan[c][i].clamp(0.0, 1.0) * 1023.0).round() as u32;
+                q(0) | q(1) << 10 | q(2) << 20
+            })
+            .collect();
+        KernelTables {
+            key: KernelTables::key_of(scene),
+            table: Arc::new(table),
+            chan: Arc::new(chan),
+            rgb10: Arc::new(rgb10),
+            light: scene.lighting.as_ref().map(|l| Arc::new(LightF32::new(l))),
+        }
+    }
+
+    /// Whether these tables are the ones `scene` needs.
+    pub fn fits(&self, scene: &Scene) -> bool {
+        self.key == KernelTables::key_of(scene)
+    }
+}
+
 /// Per-frame state of the kernel: the classification table, the layout, the code path.
 pub struct KernelContext<'a> {
     scene: &'a Scene,
-    table: ClassificationTable,
+    tables: KernelTables,
     shared: Shared,
     layout: LayoutHold<'a>,
     level: SimdLevel,
@@ -342,7 +407,7 @@ impl<'a> KernelContext<'a> {
     /// [`VolumeLayout`] once and use [`KernelContext::with_layout`].
     pub fn new(scene: &'a Scene, options: &RenderOptions) -> KernelContext<'a> {
         let layout = VolumeLayout::linear(scene.volume.clone());
-        KernelContext::build(scene, options, LayoutHold::Owned(layout))
+        KernelContext::build(scene, options, LayoutHold::Owned(layout), None)
     }
 
     /// A context reading `layout` (built once per volume and reused across frames). A
@@ -357,35 +422,50 @@ impl<'a> KernelContext<'a> {
         } else {
             LayoutHold::Owned(VolumeLayout::linear(scene.volume.clone()))
         };
-        KernelContext::build(scene, options, hold)
+        KernelContext::build(scene, options, hold, None)
+    }
+
+    /// [`KernelContext::with_layout`] reusing `tables` from an earlier context when they
+    /// fit this scene (else they are rebuilt).
+    pub fn with_tables(
+        scene: &'a Scene,
+        options: &RenderOptions,
+        layout: &'a VolumeLayout,
+        tables: Option<KernelTables>,
+    ) -> KernelContext<'a> {
+        let hold = if layout.is_for(&scene.volume) {
+            LayoutHold::Borrowed(layout)
+        } else {
+            LayoutHold::Owned(VolumeLayout::linear(scene.volume.clone()))
+        };
+        KernelContext::build(scene, options, hold, tables)
+    }
+
+    /// The tables of this context, for [`KernelContext::with_tables`].
+    pub fn tables(&self) -> KernelTables {
+        self.tables.clone()
     }
 
     fn build(
         scene: &'a Scene,
         options: &RenderOptions,
         layout: LayoutHold<'a>,
+        tables: Option<KernelTables>,
     ) -> KernelContext<'a> {
         let volume = &*scene.volume;
-        let table = ClassificationTable::new(&scene.tf, volume.value_range(), scene.step_voxels);
-        let mut chan: [Vec<f32>; 4] = Default::default();
-        for (c, ch) in chan.iter_mut().enumerate() {
-            ch.extend(table.entries_f32.iter().map(|e| e[c]));
-            ch.push(*ch.last().unwrap_or(&0.0));
-        }
+        let tables = tables
+            .filter(|t| t.fits(scene))
+            .unwrap_or_else(|| KernelTables::build(scene));
+        let table = &tables.table;
         let spacing = volume.spacing();
         let inv = crate::math::Vec3::new(1.0 / spacing[0], 1.0 / spacing[1], 1.0 / spacing[2]);
         let shared = Shared {
             mode: scene.mode,
             lo: table.lo as f32,
             scale: table.scale() as f32,
-            rgb10: (0..=LUT_SIZE)
-                .map(|i| {
-                    let q = |c: usize| (chan[c][i].clamp(0.0, 1.0) * 1023.0).round() as u32;
-                    q(0) | q(1) << 10 | q(2) << 20
-                })
-                .collect(),
-            chan,
-            light: scene.lighting.as_ref().map(LightF32::new),
+            rgb10: tables.rgb10.clone(),
+            chan: tables.chan.clone(),
+            light: tables.light.clone(),
             t_min: options.early_termination.map(|t| (1.0 - t) as f32),
             prefetch: options.prefetch,
             hardware_gather: options.hardware_gather,
@@ -409,7 +489,7 @@ impl<'a> KernelContext<'a> {
         }
         KernelContext {
             scene,
-            table,
+            tables,
             shared,
             layout,
             level,
@@ -433,7 +513,7 @@ impl<'a> KernelContext<'a> {
     }
 
     pub fn table(&self) -> &ClassificationTable {
-        &self.table
+        &self.tables.table
     }
 
     /// Name of the code path that runs (for the stats): "avx512", "avx2" or "scalar",
@@ -491,7 +571,14 @@ impl<'a> KernelContext<'a> {
             &clipped
         };
         if !matches!(self.scene.mode, Mode::Dvr | Mode::Mip) {
-            return modes::render(self.scene, &self.table, ray, span, ranges, first_sample);
+            return modes::render(
+                self.scene,
+                &self.tables.table,
+                ray,
+                span,
+                ranges,
+                first_sample,
+            );
         }
         let view = self.layout().view();
         let local;
@@ -549,7 +636,7 @@ impl<'a> KernelContext<'a> {
             Mode::Dvr => [raw.rgb[0], raw.rgb[1], raw.rgb[2], 1.0 - raw.transmittance],
             Mode::Mip | Mode::MinIp | Mode::Average | Mode::Isosurface { .. } => {
                 let max = (raw.max != f32::NEG_INFINITY).then_some(raw.max as f64);
-                self.table.projected_pixel(max)
+                self.tables.table.projected_pixel(max)
             }
         };
         RayResult {
