@@ -285,13 +285,6 @@ fn configs(threads: usize) -> Vec<(&'static str, RenderOptions)> {
             }),
         ),
         (
-            "stream-gather",
-            s(RenderOptions {
-                hardware_gather: true,
-                ..base.clone()
-            }),
-        ),
-        (
             "stream-avx2",
             s(RenderOptions {
                 simd: volcast::options::SimdChoice::Avx2,

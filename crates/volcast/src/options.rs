@@ -147,8 +147,6 @@ pub struct RenderOptions {
     /// Drop samples in empty 4³ blocks inside occupied leaves before fetching their
     /// voxels (kernel/blocks.rs; DVR and MIP).
     pub block_mask: bool,
-    /// AVX-512: read voxel rows with hardware gathers instead of sixteen scalar loads.
-    pub hardware_gather: bool,
 }
 
 impl Default for RenderOptions {
@@ -182,9 +180,6 @@ impl Default for RenderOptions {
             approximation: Approximation::Frustum,
             prop1: Prop1Policy::Auto,
             block_mask: true,
-            // Measured: sixteen scalar loads beat one 16-lane gather on Zen 4 by 3–14 %
-            // on whole frames (docs/performance.md); the gathers stay for comparison.
-            hardware_gather: false,
         }
     }
 }

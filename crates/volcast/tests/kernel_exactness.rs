@@ -10,33 +10,25 @@ use kernel_support::*;
 use volcast::camera::Camera;
 use volcast::engine::reference;
 use volcast::kernel::{available_levels, KernelContext, VolumeLayout};
-use volcast::{
-    phantom, presets, Lighting, Mode, RenderOptions, Scene, Volume, VoxelData, VoxelType,
-};
+use volcast::{phantom, presets, Lighting, Mode, Scene, Volume, VoxelData, VoxelType};
 
 /// Renders the scene with the reference and with the kernel in every available level and
-/// the given layouts, reading voxels by scalar loads and by hardware gathers; asserts at
-/// most one 8-bit level of difference.
+/// the given layouts; asserts at most one 8-bit level of difference.
 fn check(scene: &Scene, camera: &Camera, layouts: &[VolumeLayout], what: &str) {
     let (want, _) = reference::render(scene, camera, None);
     for level in available_levels() {
         for layout in layouts {
-            for hardware_gather in [false, true] {
-                let opts = RenderOptions {
-                    hardware_gather,
-                    ..options(level, None)
-                };
-                let ctx = KernelContext::with_layout(scene, &opts, layout);
-                assert_eq!(ctx.simd_level(), level);
-                let (got, _) = kernel_frame(&ctx, scene, camera);
-                let diff = want.max_channel_difference_8bit(&got, BG);
-                assert!(
-                    diff <= 1,
-                    "{what}: {} {} (hardware gathers {hardware_gather}) differs by {diff}/255",
-                    level.name(),
-                    layout.name()
-                );
-            }
+            let opts = options(level, None);
+            let ctx = KernelContext::with_layout(scene, &opts, layout);
+            assert_eq!(ctx.simd_level(), level);
+            let (got, _) = kernel_frame(&ctx, scene, camera);
+            let diff = want.max_channel_difference_8bit(&got, BG);
+            assert!(
+                diff <= 1,
+                "{what}: {} {} differs by {diff}/255",
+                level.name(),
+                layout.name()
+            );
         }
     }
 }

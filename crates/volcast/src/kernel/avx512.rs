@@ -1,11 +1,8 @@
 //! The AVX-512 path: 16 samples at once.
 //!
-//! Voxels are fetched as 32-bit words in their native type; for 8- and 16-bit data one
-//! word holds both x-neighbours of a cell corner (they are adjacent in either layout), so
-//! a trilinear sample costs four row reads. The rows are read by sixteen scalar loads
-//! per batch rather than one hardware gather, which measured faster on Zen 4
-//! (`RenderOptions::hardware_gather` switches back); tables and masks are gathered.
-//! Compositing is a prefix product of
+//! Voxels are fetched with 32-bit gathers in their native type; for 8- and 16-bit data
+//! one gather returns both x-neighbours of a cell corner (they are adjacent in either
+//! layout), so a trilinear sample costs four gathers. Compositing is a prefix product of
 //! the transmittances over the 16 lanes (a scan, four shuffles), so the colour of a
 //! batch is accumulated without leaving the vector registers.
 
@@ -46,8 +43,6 @@ struct Geo {
     ptr: *const u8,
     /// The block mask's words and its x and x·y block strides.
     blocks: Option<(*const u32, __m512i, __m512i)>,
-    /// Voxel rows by hardware gathers (`RenderOptions::hardware_gather`).
-    gather: bool,
 }
 
 /// Renders one ray.
@@ -99,7 +94,6 @@ pub(crate) unsafe fn render(
                 seti(b.blocks[0] * b.blocks[1]),
             )
         }),
-        gather: sh.hardware_gather,
     };
     match kind {
         U8 => run::<U8>(sh, v, &geo, ray, ranges, filter),
@@ -160,52 +154,14 @@ unsafe fn offset(g: &Geo, m: __mmask16, c: [__m512i; 3]) -> __m512i {
     }
 }
 
-#[repr(align(64))]
-struct Lanes([u32; W]);
-
-/// A 32-bit word at byte `S · off` of `ptr` for every lane of `m` (0 in the others),
-/// read by sixteen scalar loads: on Zen 4 they issue faster than one 16-lane gather
-/// (whole frames 3–8 % faster in setting (a) and 3–14 % in (b), side by side). Inactive
-/// lanes read what the first active lane reads, so no address outside the gather's is
-/// touched.
-#[target_feature(enable = "avx512f,avx2,fma,popcnt,bmi1")]
-#[inline]
-unsafe fn loads_u32<const S: i32>(m: __mmask16, off: __m512i, ptr: *const u8) -> __m512i {
-    if m == 0 {
-        return _mm512_setzero_si512();
-    }
-    let first = _mm512_permutexvar_epi32(_mm512_set1_epi32(m.trailing_zeros() as i32), off);
-    let mut o = Lanes([0; W]);
-    _mm512_store_si512(
-        o.0.as_mut_ptr() as *mut _,
-        _mm512_mask_mov_epi32(first, m, off),
-    );
-    let mut r = Lanes([0; W]);
-    for (dst, &at) in r.0.iter_mut().zip(&o.0) {
-        *dst = (ptr.add(S as usize * at as usize) as *const u32).read_unaligned();
-    }
-    _mm512_maskz_mov_epi32(m, _mm512_load_si512(r.0.as_ptr() as *const _))
-}
-
-/// A 32-bit word at byte `S · off` for the lanes of `m`: by gather or by scalar loads.
-#[target_feature(enable = "avx512f,avx2,fma,popcnt,bmi1")]
-#[inline]
-unsafe fn row_word<const S: i32>(g: &Geo, m: __mmask16, off: __m512i) -> __m512i {
-    if g.gather {
-        let z = _mm512_setzero_si512();
-        _mm512_mask_i32gather_epi32::<S>(z, m, off, g.ptr as *const _)
-    } else {
-        loads_u32::<S>(m, off, g.ptr)
-    }
-}
-
 /// The two x-neighbours of a corner row starting at `off` (both layouts keep them adjacent).
 #[target_feature(enable = "avx512f,avx2,fma,popcnt,bmi1")]
 #[inline]
 unsafe fn pair<const K: u8>(g: &Geo, m: __mmask16, off: __m512i) -> (__m512, __m512) {
+    let z = _mm512_setzero_si512();
     match K {
         U8 => {
-            let w = row_word::<1>(g, m, off);
+            let w = _mm512_mask_i32gather_epi32::<1>(z, m, off, g.ptr as *const _);
             let ff = _mm512_set1_epi32(0xFF);
             (
                 _mm512_cvtepi32_ps(_mm512_and_si512(w, ff)),
@@ -213,14 +169,14 @@ unsafe fn pair<const K: u8>(g: &Geo, m: __mmask16, off: __m512i) -> (__m512, __m
             )
         }
         U16 => {
-            let w = row_word::<2>(g, m, off);
+            let w = _mm512_mask_i32gather_epi32::<2>(z, m, off, g.ptr as *const _);
             (
                 _mm512_cvtepi32_ps(_mm512_and_si512(w, _mm512_set1_epi32(0xFFFF))),
                 _mm512_cvtepi32_ps(_mm512_srli_epi32::<16>(w)),
             )
         }
         I16 => {
-            let w = row_word::<2>(g, m, off);
+            let w = _mm512_mask_i32gather_epi32::<2>(z, m, off, g.ptr as *const _);
             (
                 _mm512_cvtepi32_ps(_mm512_srai_epi32::<16>(_mm512_slli_epi32::<16>(w))),
                 _mm512_cvtepi32_ps(_mm512_srai_epi32::<16>(w)),
@@ -445,8 +401,9 @@ unsafe fn differences_u8_linear<const K: u8>(
     if given.is_none() && grad_is_slow::<K>(g, m, c) {
         return None;
     }
+    let z = _mm512_setzero_si512();
     let ff = _mm512_set1_epi32(0xFF);
-    let row = |o: __m512i| row_word::<1>(g, m, o);
+    let row = |o: __m512i| _mm512_mask_i32gather_epi32::<1>(z, m, o, g.ptr as *const _);
     let byte = |w: __m512i, k: u32| {
         _mm512_cvtepi32_ps(_mm512_and_si512(
             _mm512_srlv_epi32(w, _mm512_set1_epi32(8 * k as i32)),
@@ -800,16 +757,15 @@ unsafe fn run<const K: u8>(
         // Shaded 8-bit linear batches read the cells' rows one voxel early: the same four
         // gathers give the value (bytes 1, 2) and half the gradient (bytes 0…3).
         let rows = if K == U8 && dvr && sh.light.is_some() && !grad_is_slow::<K>(g, m, c) {
+            let z = _mm512_setzero_si512();
             let base = _mm512_sub_epi32(off, g.dx);
-            Some(
-                [
-                    base,
-                    _mm512_add_epi32(base, g.dy),
-                    _mm512_add_epi32(base, g.dz),
-                    _mm512_add_epi32(base, g.dyz),
-                ]
-                .map(|o| row_word::<1>(g, m, o)),
-            )
+            let ptr = g.ptr as *const _;
+            Some([
+                _mm512_mask_i32gather_epi32::<1>(z, m, base, ptr),
+                _mm512_mask_i32gather_epi32::<1>(z, m, _mm512_add_epi32(base, g.dy), ptr),
+                _mm512_mask_i32gather_epi32::<1>(z, m, _mm512_add_epi32(base, g.dz), ptr),
+                _mm512_mask_i32gather_epi32::<1>(z, m, _mm512_add_epi32(base, g.dyz), ptr),
+            ])
         } else {
             None
         };

@@ -124,8 +124,6 @@ pub(crate) struct Shared {
     /// Stop once the transmittance falls to this (`1 − threshold`).
     pub t_min: Option<f32>,
     pub prefetch: bool,
-    /// Voxel rows by hardware gathers rather than scalar loads (AVX-512).
-    pub hardware_gather: bool,
     /// `1 / (2 · spacing)` per axis: central differences to model units.
     pub grad_scale: [f32; 3],
     pub inv_spacing: crate::math::Vec3,
@@ -468,7 +466,6 @@ impl<'a> KernelContext<'a> {
             light: tables.light.clone(),
             t_min: options.early_termination.map(|t| (1.0 - t) as f32),
             prefetch: options.prefetch,
-            hardware_gather: options.hardware_gather,
             grad_scale: [
                 (0.5 / spacing[0]) as f32,
                 (0.5 / spacing[1]) as f32,
