@@ -132,11 +132,16 @@ pub fn describe(o: &RenderOptions) -> String {
         _ => String::new(),
     };
     format!(
-        "{} k={} refine={} blocks={} {} prefetch={} {} tile={} leaf={}{}",
+        "{} k={} refine={} blocks={}{} {} prefetch={} {} tile={} leaf={}{}",
         o.engine.name(),
         o.k,
         o.refine,
         o.block_mask,
+        if o.block_mask && o.sub_blocks {
+            "(2³)"
+        } else {
+            ""
+        },
         if o.bricked {
             format!("bricked({})", o.brick_size)
         } else {

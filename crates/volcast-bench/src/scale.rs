@@ -284,8 +284,8 @@ pub fn run(config: &ScaleConfig, progress: &mut dyn FnMut(&str)) -> Result<Scale
             }
             let peak = system::peak_rss_bytes();
             let leaf = slot.variant.options.leaf_size;
-            // The octree's leaf ranges, plus the block mask's 4³ ranges and bits when the
-            // engine uses them.
+            // The octree's leaf ranges, plus the block mask's 4³ ranges and its bits (a
+            // byte per 4³ block: one bit per 2³ sub-block) when the engine uses them.
             let octree_bytes = {
                 let mut r = volcast::Renderer::new();
                 let mut b = r
@@ -296,7 +296,7 @@ pub fn run(config: &ScaleConfig, progress: &mut dyn FnMut(&str)) -> Result<Scale
                     let block = volcast::kernel::blocks::BLOCK_SIZE;
                     b += r
                         .octree(&scene.volume, block)
-                        .map(|t| (t.minmax.bytes() + t.minmax.len().div_ceil(32) * 4) as u64)
+                        .map(|t| (t.minmax.bytes() + t.minmax.len().div_ceil(4) * 4) as u64)
                         .unwrap_or(0);
                 }
                 b

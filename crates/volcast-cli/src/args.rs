@@ -181,6 +181,10 @@ pub struct EngineArgs {
     /// Block mask (skip empty 4³ blocks inside occupied leaves): on or off.
     #[arg(long, value_name = "on|off")]
     pub block_mask: Option<String>,
+    /// Narrow the block mask to 2³ sub-blocks (tested on the voxels once per transfer
+    /// function): on or off.
+    #[arg(long, value_name = "on|off")]
+    pub sub_blocks: Option<String>,
     /// Size of the refining table as a power of two.
     #[arg(long)]
     pub hash_bits: Option<u32>,
@@ -260,6 +264,9 @@ impl EngineArgs {
         }
         if let Some(v) = &self.block_mask {
             o.block_mask = on_off("--block-mask", v)?;
+        }
+        if let Some(v) = &self.sub_blocks {
+            o.sub_blocks = on_off("--sub-blocks", v)?;
         }
         if let Some(v) = self.hash_bits {
             o.hash_bits = v;

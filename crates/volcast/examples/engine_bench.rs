@@ -285,6 +285,13 @@ fn configs(threads: usize) -> Vec<(&'static str, RenderOptions)> {
             }),
         ),
         (
+            "stream-nosub",
+            s(RenderOptions {
+                sub_blocks: false,
+                ..base.clone()
+            }),
+        ),
+        (
             "stream-avx2",
             s(RenderOptions {
                 simd: volcast::options::SimdChoice::Avx2,

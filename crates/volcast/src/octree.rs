@@ -231,6 +231,61 @@ fn fill<T: MinMaxValue>(
     }
 }
 
+/// Whether a region whose voxels span `[lo, hi]` may hold a sample that matters, under
+/// one classification and mode: the test behind every occupancy (octree leaves, blocks).
+pub struct RangeTest {
+    kind: RangeKind,
+}
+
+enum RangeKind {
+    RawBelow(f64),
+    /// DVR: non-zero (step-corrected) opacity somewhere in the range.
+    Opaque(OpacityPrefix),
+    /// MIP: a value with non-zero opacity at or below the maximum.
+    Mip(OpacityPrefix),
+    /// MinIP mirrors MIP: one at or above the minimum.
+    MinIp(OpacityPrefix),
+    /// Every sample enters the mean: nothing is empty.
+    Everything,
+    /// The first sample at or above the value lies in a region whose maximum reaches it
+    /// (a trilinear value never exceeds its cell's corners).
+    Reaches(f64),
+}
+
+impl RangeTest {
+    pub fn new(table: &ClassificationTable, mode: Mode, emptiness: Emptiness) -> RangeTest {
+        let base = || {
+            let b = &table.base;
+            OpacityPrefix::new(b.entries.iter().map(|e| e[3]), b.lo, b.hi)
+        };
+        let kind = match (emptiness, mode) {
+            (Emptiness::RawBelow(t), _) => RangeKind::RawBelow(t as f64),
+            (Emptiness::Opacity, Mode::Dvr) => RangeKind::Opaque(OpacityPrefix::new(
+                table.entries.iter().map(|e| e[3]),
+                table.lo,
+                table.hi,
+            )),
+            (Emptiness::Opacity, Mode::Mip) => RangeKind::Mip(base()),
+            (Emptiness::Opacity, Mode::MinIp) => RangeKind::MinIp(base()),
+            (Emptiness::Opacity, Mode::Average) => RangeKind::Everything,
+            (Emptiness::Opacity, Mode::Isosurface { value }) => RangeKind::Reaches(value),
+        };
+        RangeTest { kind }
+    }
+
+    #[inline]
+    pub fn keeps(&self, lo: f64, hi: f64) -> bool {
+        match &self.kind {
+            RangeKind::RawBelow(t) => hi >= *t,
+            RangeKind::Opaque(p) => p.any_opaque(lo, hi),
+            RangeKind::Mip(p) => lo <= hi && p.any_opaque(f64::NEG_INFINITY, hi),
+            RangeKind::MinIp(p) => lo <= hi && p.any_opaque(lo, f64::INFINITY),
+            RangeKind::Everything => true,
+            RangeKind::Reaches(v) => lo <= hi && hi >= *v,
+        }
+    }
+}
+
 /// Prefix counts of non-zero opacity entries of a table: the O(1) range test.
 #[derive(Debug, Clone)]
 pub struct OpacityPrefix {
@@ -307,47 +362,12 @@ impl Occupancy {
         mode: Mode,
         emptiness: Emptiness,
     ) -> Occupancy {
-        let leaf: Vec<bool> = match (emptiness, mode) {
-            (Emptiness::RawBelow(t), _) => tree
-                .minmax
-                .iter()
-                .map(|(_, hi)| hi as f64 >= t as f64)
-                .collect(),
-            (Emptiness::Opacity, Mode::Dvr) => {
-                let p = OpacityPrefix::new(table.entries.iter().map(|e| e[3]), table.lo, table.hi);
-                tree.minmax
-                    .iter()
-                    .map(|(lo, hi)| p.any_opaque(lo as f64, hi as f64))
-                    .collect()
-            }
-            (Emptiness::Opacity, Mode::Mip) => {
-                let b = &table.base;
-                let p = OpacityPrefix::new(b.entries.iter().map(|e| e[3]), b.lo, b.hi);
-                tree.minmax
-                    .iter()
-                    .map(|(lo, hi)| lo <= hi && p.any_opaque(f64::NEG_INFINITY, hi as f64))
-                    .collect()
-            }
-            // MinIP mirrors MIP: a leaf whose minimum lies above every value with
-            // non-zero opacity cannot change the classified minimum.
-            (Emptiness::Opacity, Mode::MinIp) => {
-                let b = &table.base;
-                let p = OpacityPrefix::new(b.entries.iter().map(|e| e[3]), b.lo, b.hi);
-                tree.minmax
-                    .iter()
-                    .map(|(lo, hi)| lo <= hi && p.any_opaque(lo as f64, f64::INFINITY))
-                    .collect()
-            }
-            // Every sample enters the mean: nothing is empty.
-            (Emptiness::Opacity, Mode::Average) => vec![true; tree.minmax.len()],
-            // The first sample at or above the value lies in a leaf whose maximum
-            // reaches it (a trilinear value never exceeds its cell's corners).
-            (Emptiness::Opacity, Mode::Isosurface { value }) => tree
-                .minmax
-                .iter()
-                .map(|(lo, hi)| lo <= hi && hi as f64 >= value)
-                .collect(),
-        };
+        let test = RangeTest::new(table, mode, emptiness);
+        let leaf = tree
+            .minmax
+            .iter()
+            .map(|(lo, hi)| test.keeps(lo as f64, hi as f64))
+            .collect();
         Occupancy::from_leaves(tree, leaf)
     }
 

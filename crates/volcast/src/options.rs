@@ -147,6 +147,9 @@ pub struct RenderOptions {
     /// Drop samples in empty 4³ blocks inside occupied leaves before fetching their
     /// voxels (kernel/blocks.rs; DVR and MIP).
     pub block_mask: bool,
+    /// Narrow the block mask to 2³ sub-blocks, tested on the voxels once per
+    /// classification (kernel/blocks.rs).
+    pub sub_blocks: bool,
 }
 
 impl Default for RenderOptions {
@@ -180,6 +183,7 @@ impl Default for RenderOptions {
             approximation: Approximation::Frustum,
             prop1: Prop1Policy::Auto,
             block_mask: true,
+            sub_blocks: true,
         }
     }
 }

@@ -9,7 +9,7 @@ use crate::engine;
 use crate::frame::Frame;
 use crate::kernel::blocks::BLOCK_SIZE;
 use crate::kernel::{BlockMask, KernelContext, KernelTables, VolumeLayout};
-use crate::octree::{MinMaxOctree, Occupancy};
+use crate::octree::{MinMaxOctree, Occupancy, RangeTest};
 use crate::options::{Emptiness, EngineKind, RenderOptions};
 use crate::scene::{Mode, Scene};
 use crate::stats::Stats;
@@ -64,7 +64,7 @@ pub struct Renderer {
     progress: Option<ProgressFn>,
     trees: Vec<(usize, TreeCache)>,
     occ: Option<OccCache>,
-    blocks: Option<(Weak<MinMaxOctree>, ClassKey, Arc<BlockMask>)>,
+    blocks: Option<(Weak<MinMaxOctree>, ClassKey, bool, Arc<BlockMask>)>,
     layout: Option<(bool, usize, Arc<VolumeLayout>)>,
     /// The kernel's classification and lighting tables of the last frame.
     tables: Option<KernelTables>,
@@ -168,15 +168,22 @@ impl Renderer {
         let tree = self.octree(&scene.volume, BLOCK_SIZE)?;
         let key = ClassKey::of(scene, options);
         let wt = Arc::downgrade(&tree);
-        if let Some((t, k, m)) = &self.blocks {
-            if Weak::ptr_eq(t, &wt) && *k == key {
+        let sub = options.sub_blocks;
+        if let Some((t, k, s, m)) = &self.blocks {
+            if Weak::ptr_eq(t, &wt) && *k == key && *s == sub {
                 return Ok(m.clone());
             }
         }
         let table = ClassificationTable::new(&scene.tf, key.range, scene.step_voxels);
         let occ = Occupancy::classify(&tree, &table, scene.mode, options.emptiness);
-        let mask = Arc::new(BlockMask::from_occupancy(&occ));
-        self.blocks = Some((wt, key, mask.clone()));
+        let mut mask = BlockMask::from_occupancy(&occ);
+        if sub {
+            let test = RangeTest::new(&table, scene.mode, options.emptiness);
+            self.pool(options.threads)?
+                .install(|| mask.refine(&scene.volume, &test));
+        }
+        let mask = Arc::new(mask);
+        self.blocks = Some((wt, key, sub, mask.clone()));
         Ok(mask)
     }
 

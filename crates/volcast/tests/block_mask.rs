@@ -20,6 +20,8 @@ fn frames_with_and_without_the_block_mask_agree() {
             SimdLevel::Avx512 => SimdChoice::Avx512,
         };
         let mut skipped = 0;
+        // Samples dropped without early termination: 4³ blocks only, then 2³ sub-blocks.
+        let mut dropped = [0u64; 2];
         for mode in [Mode::Dvr, Mode::Mip] {
             let mut scene = Scene::new(volume.clone(), preset("shepp-logan").unwrap());
             scene.mode = mode;
@@ -32,19 +34,27 @@ fn frames_with_and_without_the_block_mask_agree() {
                         ..Orbit::default()
                     };
                     let cam = Camera::orbit(&volume, &orbit, 64, 48).unwrap();
-                    for et in [RenderOptions::default().early_termination, None] {
+                    for (et, sub_blocks) in [
+                        (RenderOptions::default().early_termination, true),
+                        (RenderOptions::default().early_termination, false),
+                        (None, true),
+                        (None, false),
+                    ] {
                         let on = RenderOptions {
                             engine,
                             simd,
                             threads: Some(2),
                             early_termination: et,
+                            sub_blocks,
                             ..RenderOptions::default()
                         };
                         let off = RenderOptions {
                             block_mask: false,
                             ..on.clone()
                         };
-                        let what = format!("{level:?} {mode:?} {engine:?} view {i} et {et:?}");
+                        let what = format!(
+                            "{level:?} {mode:?} {engine:?} view {i} et {et:?} sub-blocks {sub_blocks}"
+                        );
                         let (a, sa) = Renderer::new().render(&scene, &cam, &on).unwrap();
                         let (b, sb) = Renderer::new().render(&scene, &cam, &off).unwrap();
                         assert_eq!(sb.samples_skipped_by_blocks, 0, "{what}");
@@ -59,6 +69,9 @@ fn frames_with_and_without_the_block_mask_agree() {
                             );
                         }
                         skipped += sa.samples_skipped_by_blocks;
+                        if et.is_none() {
+                            dropped[sub_blocks as usize] += sa.samples_skipped_by_blocks;
+                        }
                         // Early termination stops at the end of a batch, and packed
                         // batches end elsewhere: the pixels then differ by at most what
                         // the termination threshold leaves out.
@@ -73,5 +86,9 @@ fn frames_with_and_without_the_block_mask_agree() {
             }
         }
         assert!(skipped > 0, "the {level:?} path dropped no sample");
+        assert!(
+            dropped[1] > dropped[0],
+            "{level:?}: sub-blocks dropped no more than blocks: {dropped:?}"
+        );
     }
 }

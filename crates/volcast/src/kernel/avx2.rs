@@ -346,9 +346,18 @@ unsafe fn block_keep(
             _mm256_mullo_epi32(_mm256_srli_epi32::<S>(c[2]), nxy),
         ),
     );
-    let word = gather_u32(m, _mm256_srli_epi32::<5>(b), words);
-    let bit = _mm256_srlv_epi32(word, _mm256_and_si256(b, _mm256_set1_epi32(31)));
+    // Bit 8·block + sub-block (see `blocks::sub_block`).
     let one = _mm256_set1_epi32(1);
+    let sub = _mm256_or_si256(
+        _mm256_and_si256(_mm256_srli_epi32::<1>(c[0]), one),
+        _mm256_or_si256(
+            _mm256_and_si256(c[1], _mm256_set1_epi32(2)),
+            _mm256_and_si256(_mm256_slli_epi32::<1>(c[2]), _mm256_set1_epi32(4)),
+        ),
+    );
+    let t = _mm256_or_si256(_mm256_slli_epi32::<3>(b), sub);
+    let word = gather_u32(m, _mm256_srli_epi32::<5>(t), words);
+    let bit = _mm256_srlv_epi32(word, _mm256_and_si256(t, _mm256_set1_epi32(31)));
     _mm256_and_si256(m, _mm256_cmpeq_epi32(_mm256_and_si256(bit, one), one))
 }
 

@@ -476,7 +476,7 @@ unsafe fn differences_u8_linear<const K: u8>(
     Some([gx, gy, gz])
 }
 
-/// Lanes of `m` whose cells `c` lie in a block the mask keeps.
+/// Lanes of `m` whose cells `c` lie in a sub-block the mask keeps.
 #[target_feature(enable = "avx512f,avx2,fma,popcnt,bmi1")]
 #[inline]
 unsafe fn block_keep(
@@ -492,9 +492,19 @@ unsafe fn block_keep(
             _mm512_mullo_epi32(_mm512_srli_epi32::<S>(c[2]), nxy),
         ),
     );
-    let word = gather_u32(m, _mm512_srli_epi32::<5>(b), words);
-    let bit = _mm512_srlv_epi32(word, _mm512_and_si512(b, _mm512_set1_epi32(31)));
-    _mm512_mask_test_epi32_mask(m, bit, _mm512_set1_epi32(1))
+    // Bit 8·block + sub-block (see `blocks::sub_block`).
+    let one = _mm512_set1_epi32(1);
+    let sub = _mm512_or_si512(
+        _mm512_and_si512(_mm512_srli_epi32::<1>(c[0]), one),
+        _mm512_or_si512(
+            _mm512_and_si512(c[1], _mm512_set1_epi32(2)),
+            _mm512_and_si512(_mm512_slli_epi32::<1>(c[2]), _mm512_set1_epi32(4)),
+        ),
+    );
+    let t = _mm512_or_si512(_mm512_slli_epi32::<3>(b), sub);
+    let word = gather_u32(m, _mm512_srli_epi32::<5>(t), words);
+    let bit = _mm512_srlv_epi32(word, _mm512_and_si512(t, _mm512_set1_epi32(31)));
+    _mm512_mask_test_epi32_mask(m, bit, one)
 }
 
 /// `Lighting::shade` on the lanes of `m`.

@@ -1,38 +1,105 @@
-//! The block mask: one bit per 4³ block of cells, set where a sample may be visible
-//! under the current classification.
+//! The block mask: for every 4³ block of cells, one bit per 2³ sub-block, set where a
+//! sample may be visible under the current classification.
 //!
 //! Why: the producer streams whole octree leaves (8³), which is coarse for thin
 //! structures — in the aneurism only about 5 % of the samples inside occupied leaves have
 //! non-zero opacity. Every code path tests a batch's cells against this mask before it
-//! fetches any voxel and drops the lanes in empty blocks. Exact for the octree's reason:
-//! a block's min–max includes its one-voxel apron, so a sample in an empty block
+//! fetches any voxel and drops the lanes in empty sub-blocks. Exact for the octree's
+//! reason: a region's min–max includes its one-voxel apron, so a sample in an empty one
 //! classifies to zero opacity (or cannot change a MIP/MinIP).
+//!
+//! The 4³ blocks come from a 4³-leaf octree (their ranges are kept with the volume); the
+//! 2³ sub-blocks of the kept blocks are then tested on the voxels themselves, once per
+//! classification ([`BlockMask::refine`]), so no per-voxel ranges are stored.
 
-use crate::octree::Occupancy;
+use crate::octree::{Occupancy, RangeTest};
+use crate::volume::{Volume, VoxelData};
 
 /// Blocks are `1 << BLOCK_SHIFT` cells on a side.
 pub const BLOCK_SHIFT: u32 = 2;
 /// Side of a block in cells.
 pub const BLOCK_SIZE: usize = 1 << BLOCK_SHIFT;
 
-/// One bit per block, x fastest (block `(bx, by, bz)` is bit `bx + nx·(by + ny·bz)`).
+/// Eight bits per block, blocks x fastest: block `(bx, by, bz)` is `i = bx + nx·(by +
+/// ny·bz)`, and its sub-block `(sx, sy, sz)` (each 0 or 1) is bit `8i + sx + 2sy + 4sz`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct BlockMask {
     /// Blocks per axis: `max(1, ceil((n − 1) / BLOCK_SIZE))`, as the octree's leaves.
     pub blocks: [usize; 3],
     /// The bits, 32 to a word (bit `i % 32` of word `i / 32`).
     pub words: Vec<u32>,
-    /// Blocks with the bit set.
+    /// Blocks with any bit set.
     pub occupied: usize,
 }
 
+/// Bit of the sub-block holding the cell with lower corner `c`, within its block's byte.
+#[inline]
+pub fn sub_block(c: [usize; 3]) -> usize {
+    (c[0] >> 1 & 1) | (c[1] >> 1 & 1) << 1 | (c[2] >> 1 & 1) << 2
+}
+
+/// The kept sub-blocks (a byte, bit `sx + 2sy + 4sz`) of the block whose first cell is
+/// `base`: each sub-block's 3³ voxels (2³ cells and their upper apron, clamped into the
+/// volume) against `test`. The min–max is taken separably, axis by axis, over the
+/// block's 5³ voxels.
+fn sub_blocks_kept<T: Copy + Into<f32>>(
+    data: &[T],
+    dims: [usize; 3],
+    base: [usize; 3],
+    test: &RangeTest,
+) -> u32 {
+    type Range = (f32, f32);
+    let join = |a: Range, b: Range| (a.0.min(b.0), a.1.max(b.1));
+    let span = |r: &[Range]| join(join(r[0], r[1]), r[2]);
+    let at = |a: usize, o: usize| (base[a] + o).min(dims[a] - 1);
+    // Along x: windows [0, 2] and [2, 4] of each of the 5 × 5 rows.
+    let mut x = [[(0f32, 0f32); 2]; 25];
+    for k in 0..5 {
+        for j in 0..5 {
+            let row = dims[0] * (at(1, j) + dims[1] * at(2, k));
+            let v: [Range; 5] = std::array::from_fn(|q| {
+                let v: f32 = data[row + at(0, q)].into();
+                if v.is_finite() {
+                    (v, v)
+                } else {
+                    (f32::NEG_INFINITY, f32::INFINITY)
+                }
+            });
+            x[j + 5 * k] = [span(&v[0..3]), span(&v[2..5])];
+        }
+    }
+    let mut y = [[[(0f32, 0f32); 2]; 2]; 5];
+    for k in 0..5 {
+        for sx in 0..2 {
+            let col: [Range; 5] = std::array::from_fn(|j| x[j + 5 * k][sx]);
+            y[k][sx] = [span(&col[0..3]), span(&col[2..5])];
+        }
+    }
+    // Highest lower corner of a cell per axis (0 on an axis one voxel thick).
+    let cmax = dims.map(|n| n.saturating_sub(2));
+    let mut byte = 0;
+    for s in 0..8usize {
+        let (sx, sy, sz) = (s & 1, s >> 1 & 1, s >> 2);
+        if base[0] + 2 * sx > cmax[0] || base[1] + 2 * sy > cmax[1] || base[2] + 2 * sz > cmax[2] {
+            continue; // no cell of the volume lies in this sub-block
+        }
+        let col: [Range; 3] = std::array::from_fn(|d| y[2 * sz + d][sx][sy]);
+        let (lo, hi) = span(&col);
+        if test.keeps(lo as f64, hi as f64) {
+            byte |= 1 << s;
+        }
+    }
+    byte
+}
+
 impl BlockMask {
-    /// From the leaves of an occupancy classified at leaf size [`BLOCK_SIZE`].
+    /// From the leaves of an occupancy classified at leaf size [`BLOCK_SIZE`]: every
+    /// sub-block of a kept block is kept.
     pub fn from_occupancy(occ: &Occupancy) -> BlockMask {
         assert_eq!(occ.leaf_size, BLOCK_SIZE, "block mask needs 4³ leaves");
-        let mut words = vec![0u32; occ.leaf.len().div_ceil(32)];
+        let mut words = vec![0u32; occ.leaf.len().div_ceil(4)];
         for (i, _) in occ.leaf.iter().enumerate().filter(|(_, &b)| b) {
-            words[i / 32] |= 1 << (i % 32);
+            words[i / 4] |= 0xFF << (8 * (i % 4));
         }
         BlockMask {
             blocks: occ.leaves,
@@ -41,12 +108,62 @@ impl BlockMask {
         }
     }
 
-    /// Whether the block of the cell with lower corner `c` may hold a visible sample.
+    /// Clears the sub-blocks of kept blocks whose voxels (cells and upper apron) `test`
+    /// finds empty. `volume` must be the one the occupancy was built on.
+    pub fn refine(&mut self, volume: &Volume, test: &RangeTest) {
+        match volume.data() {
+            VoxelData::U8(d) => self.refine_with(d, volume.dims(), test),
+            VoxelData::U16(d) => self.refine_with(d, volume.dims(), test),
+            VoxelData::I16(d) => self.refine_with(d, volume.dims(), test),
+            VoxelData::F32(d) => self.refine_with(d, volume.dims(), test),
+        }
+        self.occupied = (0..self.block_count())
+            .filter(|&i| self.byte(i) != 0)
+            .count();
+    }
+
+    fn refine_with<T: Copy + Into<f32> + Sync>(
+        &mut self,
+        data: &[T],
+        dims: [usize; 3],
+        test: &RangeTest,
+    ) {
+        use rayon::prelude::*;
+        let nb = self.blocks;
+        // Four blocks to a word: each word is refined on its own (in parallel).
+        self.words.par_iter_mut().enumerate().for_each(|(w, word)| {
+            for slot in 0..4 {
+                let i = 4 * w + slot;
+                if i >= nb[0] * nb[1] * nb[2] || *word >> (8 * slot) & 0xFF == 0 {
+                    continue;
+                }
+                let b = [i % nb[0], i / nb[0] % nb[1], i / (nb[0] * nb[1])];
+                let byte = sub_blocks_kept(data, dims, b.map(|x| x * BLOCK_SIZE), test);
+                *word = (*word & !(0xFF << (8 * slot))) | byte << (8 * slot);
+            }
+        });
+    }
+
+    fn block_count(&self) -> usize {
+        self.blocks[0] * self.blocks[1] * self.blocks[2]
+    }
+
+    fn byte(&self, i: usize) -> u32 {
+        self.words[i / 4] >> (8 * (i % 4)) & 0xFF
+    }
+
+    /// Block number of the cell with lower corner `c`.
+    #[inline]
+    pub fn index(&self, c: [usize; 3]) -> usize {
+        let b = c.map(|x| x >> BLOCK_SHIFT);
+        b[0] + self.blocks[0] * (b[1] + self.blocks[1] * b[2])
+    }
+
+    /// Whether the sub-block of the cell with lower corner `c` may hold a visible sample.
     #[inline]
     pub fn keeps(&self, c: [usize; 3]) -> bool {
-        let b = c.map(|x| x >> BLOCK_SHIFT);
-        let i = b[0] + self.blocks[0] * (b[1] + self.blocks[1] * b[2]);
-        self.words[i / 32] >> (i % 32) & 1 != 0
+        let bit = 8 * self.index(c) + sub_block(c);
+        self.words[bit / 32] >> (bit % 32) & 1 != 0
     }
 
     /// Bytes held.
@@ -61,7 +178,7 @@ mod tests {
     use crate::classify::ClassificationTable;
     use crate::interp::trilinear;
     use crate::math::Vec3;
-    use crate::octree::MinMaxOctree;
+    use crate::octree::{MinMaxOctree, RangeTest};
     use crate::options::Emptiness;
     use crate::scene::Mode;
     use crate::transfer::{Domain, TransferFunction};
@@ -132,5 +249,55 @@ mod tests {
             }
         }
         assert!(seen[0] > 0 && seen[1] > 0, "{seen:?}");
+    }
+
+    #[test]
+    fn samples_in_cleared_sub_blocks_are_transparent() {
+        for dims in [[23, 19, 17], [9, 1, 6], [2, 5, 3]] {
+            let v = blobs(dims);
+            let VoxelData::U8(data) = v.data() else {
+                unreachable!()
+            };
+            let tf = TransferFunction::new(
+                "t",
+                Domain::Absolute,
+                vec![
+                    [0.0, 0.0, 0.0, 0.0, 0.0],
+                    [120.0, 1.0, 1.0, 1.0, 0.0],
+                    [255.0, 1.0, 1.0, 1.0, 1.0],
+                ],
+            )
+            .unwrap();
+            let table = ClassificationTable::new(&tf, v.value_range(), 1.0);
+            let tree = MinMaxOctree::build(&v, BLOCK_SIZE).unwrap();
+            let occ = Occupancy::classify(&tree, &table, Mode::Dvr, Emptiness::Opacity);
+            let coarse = BlockMask::from_occupancy(&occ);
+            let mut mask = coarse.clone();
+            mask.refine(&v, &RangeTest::new(&table, Mode::Dvr, Emptiness::Opacity));
+            let mut cleared = 0;
+            let cells = dims.map(|n| n.saturating_sub(1).max(1));
+            for k in 0..cells[2] {
+                for j in 0..cells[1] {
+                    for i in 0..cells[0] {
+                        let c = [i, j, k];
+                        // The refined mask keeps a subset of the blocks' cells.
+                        assert!(!mask.keeps(c) || coarse.keeps(c), "{dims:?} {c:?}");
+                        if mask.keeps(c) {
+                            continue;
+                        }
+                        cleared += coarse.keeps(c) as usize;
+                        for f in [0.0, 0.25, 0.5, 0.99] {
+                            let p = Vec3::new(i as f64 + f, j as f64 + 1.0 - f, k as f64 + f * f);
+                            let a = table.classify(trilinear(data, dims, p))[3];
+                            assert_eq!(a, 0.0, "{dims:?} cell {c:?} at {f}: α {a}");
+                        }
+                    }
+                }
+            }
+            if dims == [23, 19, 17] {
+                assert!(cleared > 0, "no sub-block of a kept block was cleared");
+                assert!(mask.occupied > 0 && mask.occupied <= coarse.occupied);
+            }
+        }
     }
 }
