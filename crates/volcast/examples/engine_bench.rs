@@ -292,6 +292,13 @@ fn configs(threads: usize) -> Vec<(&'static str, RenderOptions)> {
             }),
         ),
         (
+            "stream-noboxes",
+            s(RenderOptions {
+                leaf_boxes: false,
+                ..base.clone()
+            }),
+        ),
+        (
             "stream-avx2",
             s(RenderOptions {
                 simd: volcast::options::SimdChoice::Avx2,

@@ -150,6 +150,9 @@ pub struct RenderOptions {
     /// Narrow the block mask to 2³ sub-blocks, tested on the voxels once per
     /// classification (kernel/blocks.rs).
     pub sub_blocks: bool,
+    /// The producer tests each 8³ leaf's box of kept sub-blocks instead of the whole
+    /// leaf (with the block mask; producer.rs).
+    pub leaf_boxes: bool,
 }
 
 impl Default for RenderOptions {
@@ -184,6 +187,7 @@ impl Default for RenderOptions {
             prop1: Prop1Policy::Auto,
             block_mask: true,
             sub_blocks: true,
+            leaf_boxes: true,
         }
     }
 }

@@ -15,6 +15,7 @@
 #![allow(clippy::needless_range_loop)]
 
 use crate::camera::{Camera, Projection, Ray};
+use crate::kernel::blocks::LeafBox;
 use crate::math::Vec3;
 use crate::octree::Occupancy;
 use crate::ray::sample_span;
@@ -98,6 +99,10 @@ pub struct Geometry<'a> {
     pub box_hi: Vec3,
     pub orthographic: bool,
     pub rays: RayGen,
+    /// With 8³ leaves and the block mask: per leaf, the box of its kept 2³ sub-blocks.
+    /// The frustum tests then see that box instead of the whole leaf (exact: samples
+    /// outside it are dropped by the mask anyway).
+    pub tight: Option<&'a [LeafBox]>,
 }
 
 impl<'a> Geometry<'a> {
@@ -120,6 +125,7 @@ impl<'a> Geometry<'a> {
             box_hi: Vec3::new(d[0] as f64 - 0.5, d[1] as f64 - 0.5, d[2] as f64 - 0.5),
             orthographic: matches!(camera.projection(), Projection::Orthographic { .. }),
             rays: RayGen::new(volume, camera),
+            tight: None,
         }
     }
 
@@ -431,6 +437,13 @@ impl Geometry<'_> {
         let Some((lo, hi)) = self.cell_box(level, c) else {
             return;
         };
+        let (lo, hi) = match (level, self.tight) {
+            (0, Some(t)) => match self.tighten(t, c, lo, hi) {
+                Some(b) => b,
+                None => return,
+            },
+            _ => (lo, hi),
+        };
         let (lo, hi) = (lo.mul(self.spacing), hi.mul(self.spacing));
         if !f.meets(lo, hi) {
             return;
@@ -447,6 +460,35 @@ impl Geometry<'_> {
             ];
             self.frustum_node(f, level - 1, cc, emit);
         }
+    }
+
+    /// The index-space box of level-0 grid cell `g` (clipped box `lo`–`hi`) narrowed to
+    /// its leaf's kept sub-blocks; `None` when it keeps none. Ghost cells (outside the
+    /// real leaves) stay whole. A side stays where the kept sub-blocks reach the leaf's
+    /// face or the volume's last cell (whose samples clamp into it).
+    fn tighten(&self, t: &[LeafBox], g: [u32; 3], lo: Vec3, hi: Vec3) -> Option<(Vec3, Vec3)> {
+        let n = self.occ.leaves;
+        if (0..3).any(|a| g[a] == 0 || g[a] as usize > n[a]) {
+            return Some((lo, hi));
+        }
+        let l = [0, 1, 2].map(|a| g[a] as usize - 1);
+        let b = t[l[0] + n[0] * (l[1] + n[1] * l[2])];
+        if b.is_empty() {
+            return None;
+        }
+        let dims = self.volume.dims();
+        let (mut lo, mut hi) = (lo.to_array(), hi.to_array());
+        for a in 0..3 {
+            let origin = 8 * l[a];
+            if b.lo[a] > 0 {
+                lo[a] = (origin + 2 * b.lo[a] as usize) as f64;
+            }
+            let top_cell = origin + 2 * b.hi[a] as usize + 1;
+            if b.hi[a] < 3 && top_cell < dims[a].saturating_sub(2) {
+                hi[a] = (top_cell + 1) as f64;
+            }
+        }
+        Some((Vec3::from(lo), Vec3::from(hi)))
     }
 
     /// Sets the refining bit of the real leaf of grid cell `g`.

@@ -54,7 +54,10 @@ pub fn render(
     kernel: &KernelContext,
 ) -> Result<(Frame, Stats), VolcastError> {
     let start = Instant::now();
-    let plan = FramePlan::new(scene, camera, options, occ, true)?;
+    let mut plan = FramePlan::new(scene, camera, options, occ, true)?;
+    if options.leaf_boxes {
+        plan.geo.tight = kernel.leaf_boxes_for(occ);
+    }
     let workers = options.threads.unwrap_or_else(default_threads);
     let (outs, producer_busy) = match options.pipeline {
         Pipeline::Fused => (

@@ -30,6 +30,28 @@ pub struct BlockMask {
     pub words: Vec<u32>,
     /// Blocks with any bit set.
     pub occupied: usize,
+    /// Per leaf of an 8³ octree (two blocks a side, x fastest): the box of the
+    /// sub-blocks it keeps ([`LeafBox`]), so the producer can test a smaller box.
+    pub leaf_boxes: Vec<LeafBox>,
+}
+
+/// The kept sub-blocks of an 8³ leaf as a box in sub-block units (0–3 per axis, 2 cells
+/// each): `lo` and `hi` inclusive, or empty.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct LeafBox {
+    pub lo: [u8; 3],
+    pub hi: [u8; 3],
+}
+
+impl LeafBox {
+    pub const EMPTY: LeafBox = LeafBox {
+        lo: [4; 3],
+        hi: [0; 3],
+    };
+
+    pub fn is_empty(&self) -> bool {
+        self.lo[0] > self.hi[0]
+    }
 }
 
 /// Bit of the sub-block holding the cell with lower corner `c`, within its block's byte.
@@ -101,11 +123,53 @@ impl BlockMask {
         for (i, _) in occ.leaf.iter().enumerate().filter(|(_, &b)| b) {
             words[i / 4] |= 0xFF << (8 * (i % 4));
         }
-        BlockMask {
+        let mut mask = BlockMask {
             blocks: occ.leaves,
             words,
             occupied: occ.occupied_leaves,
+            leaf_boxes: Vec::new(),
+        };
+        mask.leaf_boxes = mask.boxes_of_leaves();
+        mask
+    }
+
+    /// Leaves of an 8³ octree on the same volume, per axis.
+    pub fn leaves8(&self) -> [usize; 3] {
+        self.blocks.map(|b| b.div_ceil(2))
+    }
+
+    fn boxes_of_leaves(&self) -> Vec<LeafBox> {
+        let nl = self.leaves8();
+        let nb = self.blocks;
+        let mut out = Vec::with_capacity(nl[0] * nl[1] * nl[2]);
+        for lz in 0..nl[2] {
+            for ly in 0..nl[1] {
+                for lx in 0..nl[0] {
+                    let mut bx = LeafBox::EMPTY;
+                    for k in 0..2 {
+                        for j in 0..2 {
+                            for i in 0..2 {
+                                let b = [2 * lx + i, 2 * ly + j, 2 * lz + k];
+                                if (0..3).any(|a| b[a] >= nb[a]) {
+                                    continue;
+                                }
+                                let byte = self.byte(b[0] + nb[0] * (b[1] + nb[1] * b[2]));
+                                for s in (0..8).filter(|s| byte >> s & 1 != 0) {
+                                    let q =
+                                        [2 * i + (s & 1), 2 * j + (s >> 1 & 1), 2 * k + (s >> 2)];
+                                    for (a, &qa) in q.iter().enumerate() {
+                                        bx.lo[a] = bx.lo[a].min(qa as u8);
+                                        bx.hi[a] = bx.hi[a].max(qa as u8);
+                                    }
+                                }
+                            }
+                        }
+                    }
+                    out.push(bx);
+                }
+            }
         }
+        out
     }
 
     /// Clears the sub-blocks of kept blocks whose voxels (cells and upper apron) `test`
@@ -120,6 +184,7 @@ impl BlockMask {
         self.occupied = (0..self.block_count())
             .filter(|&i| self.byte(i) != 0)
             .count();
+        self.leaf_boxes = self.boxes_of_leaves();
     }
 
     fn refine_with<T: Copy + Into<f32> + Sync>(
@@ -168,7 +233,7 @@ impl BlockMask {
 
     /// Bytes held.
     pub fn bytes(&self) -> usize {
-        self.words.len() * 4
+        self.words.len() * 4 + self.leaf_boxes.len() * std::mem::size_of::<LeafBox>()
     }
 }
 

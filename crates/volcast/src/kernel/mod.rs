@@ -509,6 +509,14 @@ impl<'a> KernelContext<'a> {
         self
     }
 
+    /// The block mask's boxes of kept sub-blocks per leaf, when `occ` has the 8³ leaves
+    /// they describe (see [`crate::producer::Geometry::tight`]).
+    pub fn leaf_boxes_for(&self, occ: &crate::octree::Occupancy) -> Option<&[blocks::LeafBox]> {
+        let m = self.shared.blocks.as_ref()?;
+        (occ.leaf_size == 2 * blocks::BLOCK_SIZE && m.leaves8() == occ.leaves)
+            .then_some(m.leaf_boxes.as_slice())
+    }
+
     pub fn table(&self) -> &ClassificationTable {
         &self.tables.table
     }
