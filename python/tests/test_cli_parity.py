@@ -56,7 +56,7 @@ def test_defaults_match_cli_defaults(cli, tmp_path):
         (dict(background=None), ["--background", "transparent"]),
         (dict(block_mask=False, refine=True, prefetch=True),
          ["--block-mask", "off", "--refine", "on", "--prefetch", "on"]),
-        (dict(sub_blocks=False), ["--sub-blocks", "off"]),
+        (dict(sub_blocks=False, leaf_boxes=False), ["--sub-blocks", "off", "--leaf-boxes", "off"]),
     ],
 )
 def test_options_match_cli(cli, tmp_path, kwargs, flags):

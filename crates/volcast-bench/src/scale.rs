@@ -284,8 +284,9 @@ pub fn run(config: &ScaleConfig, progress: &mut dyn FnMut(&str)) -> Result<Scale
             }
             let peak = system::peak_rss_bytes();
             let leaf = slot.variant.options.leaf_size;
-            // The octree's leaf ranges, plus the block mask's 4³ ranges and its bits (a
-            // byte per 4³ block: one bit per 2³ sub-block) when the engine uses them.
+            // The octree's leaf ranges, plus the block mask's 4³ ranges, its bits (a byte
+            // per 4³ block: one bit per 2³ sub-block) and its 8³ leaf boxes when the
+            // engine uses them.
             let octree_bytes = {
                 let mut r = volcast::Renderer::new();
                 let mut b = r
@@ -296,7 +297,14 @@ pub fn run(config: &ScaleConfig, progress: &mut dyn FnMut(&str)) -> Result<Scale
                     let block = volcast::kernel::blocks::BLOCK_SIZE;
                     b += r
                         .octree(&scene.volume, block)
-                        .map(|t| (t.minmax.bytes() + t.minmax.len().div_ceil(4) * 4) as u64)
+                        .map(|t| {
+                            // A byte per block, and a box per 8³ leaf (two blocks a side).
+                            let boxes: usize = t.leaves.iter().map(|n| n.div_ceil(2)).product();
+                            (t.minmax.bytes()
+                                + t.minmax.len().div_ceil(4) * 4
+                                + boxes * std::mem::size_of::<volcast::kernel::blocks::LeafBox>())
+                                as u64
+                        })
                         .unwrap_or(0);
                 }
                 b

@@ -185,6 +185,10 @@ pub struct EngineArgs {
     /// function): on or off.
     #[arg(long, value_name = "on|off")]
     pub sub_blocks: Option<String>,
+    /// The producer tests each 8³ leaf's box of kept sub-blocks instead of the whole
+    /// leaf: on or off.
+    #[arg(long, value_name = "on|off")]
+    pub leaf_boxes: Option<String>,
     /// Size of the refining table as a power of two.
     #[arg(long)]
     pub hash_bits: Option<u32>,
@@ -267,6 +271,9 @@ impl EngineArgs {
         }
         if let Some(v) = &self.sub_blocks {
             o.sub_blocks = on_off("--sub-blocks", v)?;
+        }
+        if let Some(v) = &self.leaf_boxes {
+            o.leaf_boxes = on_off("--leaf-boxes", v)?;
         }
         if let Some(v) = self.hash_bits {
             o.hash_bits = v;
