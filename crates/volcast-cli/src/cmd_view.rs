@@ -22,8 +22,9 @@ pub struct ViewArgs {
     /// Port to listen on; 0 picks a free one.
     #[arg(long, default_value_t = 8080)]
     pub port: u16,
-    /// Preset the page starts with (`volcast tf list`). Default: the one named after the
-    /// file, else grayscale.
+    /// Transfer function the page starts with: a preset name (`volcast tf list`) or a
+    /// JSON file (then offered first in the page's list, by its name). Default: the
+    /// preset named after the file, else grayscale.
     #[arg(long)]
     pub tf: Option<String>,
     /// Frame-time budget while interacting, in milliseconds: previews are rendered at
@@ -59,14 +60,14 @@ pub fn run(a: ViewArgs) -> Result<i32> {
             volcast::camera::MAX_IMAGE_SIDE
         );
     }
-    let preset =
+    let spec =
         a.tf.clone()
             .unwrap_or_else(|| default_tf_for(&input).to_string());
-    if volcast::presets::preset(&preset).is_err() {
-        bail!(
-            "--tf '{preset}' is not a preset; `volcast tf list` shows them (the page edits them)"
-        );
-    }
+    // A preset by name, else a transfer-function file (with the same errors as render).
+    let extra = match volcast::presets::preset(&spec) {
+        Ok(_) => None,
+        Err(_) => Some(volcast_io::load_transfer_function(&spec)?),
+    };
     let options = a.engine.options()?;
     let loaded = a.volume.load(&input)?;
     // The page shows the file's name, not where it lives.
@@ -83,7 +84,21 @@ pub fn run(a: ViewArgs) -> Result<i32> {
     config.port = a.port;
     config.budget_ms = a.budget_ms;
     config.options = options;
-    config.default_preset = preset;
+    config.default_preset = match extra {
+        Some(mut tf) => {
+            if tf.name.trim().is_empty() {
+                // The page lists transfer functions by name.
+                tf.name = std::path::Path::new(&spec)
+                    .file_stem()
+                    .map(|n| n.to_string_lossy().into_owned())
+                    .unwrap_or_else(|| spec.clone());
+            }
+            let name = tf.name.clone();
+            config.extra_presets.push(tf);
+            name
+        }
+        None => spec,
+    };
     config.limits.max_side = a.max_side;
     volcast_view::serve(config, |addr| {
         println!("volcast view: open http://{addr}/ in a browser (Ctrl-C stops)");

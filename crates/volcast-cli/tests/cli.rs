@@ -399,3 +399,20 @@ fn fetch_downloads_from_a_loopback_mirror_and_verifies() {
     assert_eq!(unknown.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&unknown.stderr).contains("unknown dataset"));
 }
+
+#[test]
+fn view_refuses_a_bad_transfer_function_before_serving() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("broken.json"), "{ not json").unwrap();
+    for (tf, says) in [
+        ("missing.json", "missing.json"),
+        ("broken.json", "broken.json"),
+        ("no-such-preset", "no-such-preset"),
+    ] {
+        // Port 0 would serve if the arguments were good; each must fail first.
+        let out = volcast(&["view", "--tf", tf, "--port", "0"], dir.path());
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "--tf {tf}: {err}");
+        assert!(err.contains(says), "--tf {tf}: the message names it: {err}");
+    }
+}

@@ -71,13 +71,17 @@ fn probe_engines(
 pub fn info_json(config: &ViewConfig, renderer: &mut Renderer) -> String {
     let v = &*config.volume;
     let (lo, hi, counts) = histogram(v, HISTOGRAM_BINS);
-    let presets: Vec<_> = presets::list()
+    let extra = config.extra_presets.iter().map(|tf| {
+        json!({"name": tf.name, "about": "given on the command line", "domain": tf.domain, "points": tf.points})
+    });
+    let builtin = presets::list()
         .into_iter()
+        .filter(|(name, _)| !config.extra_presets.iter().any(|t| t.name == *name))
         .filter_map(|(name, about)| {
             let tf = presets::preset(name).ok()?;
             Some(json!({"name": name, "about": about, "domain": tf.domain, "points": tf.points}))
-        })
-        .collect();
+        });
+    let presets: Vec<_> = extra.chain(builtin).collect();
     // The probe needs a volume it may share; the clone is avoided for large volumes by
     // probing on a small stand-in with the same value type and range.
     let probe_volume = probe_stand_in(v);

@@ -66,6 +66,9 @@ pub struct ViewConfig {
     pub options: RenderOptions,
     /// Preset the page starts with.
     pub default_preset: String,
+    /// Transfer functions the page offers before the built-in presets, by name (such as
+    /// one read from `--tf FILE`); a name shadows a built-in preset of the same name.
+    pub extra_presets: Vec<volcast::TransferFunction>,
     pub limits: Limits,
     /// Most WebSocket connections at once; more are refused with 503.
     pub max_sessions: usize,
@@ -88,6 +91,7 @@ impl ViewConfig {
             idle_ms: 150,
             options: RenderOptions::default(),
             default_preset: default_preset.to_string(),
+            extra_presets: Vec::new(),
             limits: Limits::default(),
             max_sessions: 32,
         }

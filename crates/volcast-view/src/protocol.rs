@@ -227,7 +227,13 @@ pub fn parse(text: &str, limits: &Limits) -> Result<ClientMsg, ServerError> {
 
 impl RenderMsg {
     /// Checks every field and turns the message into a request the core accepts.
-    pub fn validate(&self, limits: &Limits) -> Result<RenderRequest, ServerError> {
+    /// Checks the request against `limits`; a preset name is looked up in `extra` (the
+    /// server's own transfer functions) before the built-in presets.
+    pub fn validate(
+        &self,
+        limits: &Limits,
+        extra: &[TransferFunction],
+    ) -> Result<RenderRequest, ServerError> {
         let (w, h) = (self.width, self.height);
         if w == 0 || h == 0 || w > limits.max_side || h > limits.max_side {
             return bad(format!(
@@ -295,7 +301,11 @@ impl RenderMsg {
             }
             (None, Some(name)) => {
                 let name: String = name.chars().take(64).collect();
-                presets::preset(&name).map_err(|e| ServerError::BadRequest(e.to_string()))?
+                match extra.iter().find(|t| t.name == name) {
+                    Some(t) => t.clone(),
+                    None => presets::preset(&name)
+                        .map_err(|e| ServerError::BadRequest(e.to_string()))?,
+                }
             }
             (None, None) => return bad("a render request needs a preset or a tf".into()),
         };
@@ -405,7 +415,7 @@ mod tests {
 
     fn msg(json: &str) -> Result<RenderRequest, ServerError> {
         match parse(json, &Limits::default())? {
-            ClientMsg::Render(r) => r.validate(&Limits::default()),
+            ClientMsg::Render(r) => r.validate(&Limits::default(), &[]),
             ClientMsg::Hello => panic!("not a render"),
         }
     }

@@ -150,7 +150,7 @@ pub(crate) async fn run(socket: WebSocket, state: Arc<ServerState>) {
                     .send(Message::Text(state.info_json.clone().into()))
                     .await;
             }
-            Ok(ClientMsg::Render(r)) => match r.validate(&limits) {
+            Ok(ClientMsg::Render(r)) => match r.validate(&limits, &state.config.extra_presets) {
                 Err(e) => reject(&out_tx, session, &counters, Some(r.id), &e.to_string()).await,
                 Ok(req) => {
                     let p = Arc::new(Pending {

@@ -106,6 +106,15 @@ fn decode_png(bytes: &[u8]) -> (u32, u32, Vec<u8>) {
 
 /// The same view rendered directly with the core, as RGB over black.
 fn direct_render(v: &Arc<Volume>, size: u32, azimuth: f64) -> Vec<u8> {
+    direct_render_with(v, size, azimuth, presets::preset("shepp-logan").unwrap())
+}
+
+fn direct_render_with(
+    v: &Arc<Volume>,
+    size: u32,
+    azimuth: f64,
+    tf: volcast::TransferFunction,
+) -> Vec<u8> {
     let orbit = Orbit {
         azimuth_deg: azimuth,
         elevation_deg: 15.0,
@@ -113,7 +122,7 @@ fn direct_render(v: &Arc<Volume>, size: u32, azimuth: f64) -> Vec<u8> {
         ..Orbit::default()
     };
     let cam = Camera::orbit(v, &orbit, size, size).unwrap();
-    let mut scene = Scene::new(v.clone(), presets::preset("shepp-logan").unwrap());
+    let mut scene = Scene::new(v.clone(), tf);
     scene.lighting = Some(Lighting::default());
     let (frame, _) = Renderer::new()
         .render(&scene, &cam, &RenderOptions::default())
@@ -174,6 +183,38 @@ async fn info_then_a_full_frame_equal_to_the_core_render() {
         (2, Quality::Save, "png")
     );
     assert_eq!(decode_png(&img).2, direct_render(&v, 32, 30.0));
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_transfer_function_of_the_server_is_offered_first_and_rendered_by_name() {
+    let v = volume(24);
+    let tf = volcast::TransferFunction::new(
+        "my-ramp",
+        volcast::transfer::Domain::Relative,
+        vec![[0.0, 0.0, 0.0, 0.0, 0.0], [1.0, 1.0, 0.5, 0.2, 0.6]],
+    )
+    .unwrap();
+    let mut config = ViewConfig::new(v.clone(), "builtin:shepp-logan:24");
+    config.extra_presets.push(tf.clone());
+    config.default_preset = "my-ramp".into();
+    let (addr, _state, _stop) = start(config).await;
+    let mut ws = connect(addr).await;
+    let info = next_text(&mut ws).await;
+    assert_eq!(info["default_preset"], "my-ramp");
+    let presets = info["presets"].as_array().unwrap();
+    assert_eq!(presets[0]["name"], "my-ramp");
+    assert_eq!(presets[0]["points"], serde_json::json!(tf.points));
+    assert!(presets.iter().any(|p| p["name"] == "shepp-logan"));
+
+    let mut msg = render_msg(1, 32, 40.0);
+    msg["preset"] = "my-ramp".into();
+    msg["purpose"] = "save".into();
+    send(&mut ws, msg).await;
+    let (h, img) = next_frame(&mut ws).await;
+    assert_eq!((h.id, h.quality), (1, Quality::Save));
+    let rgb = decode_png(&img).2;
+    assert_eq!(rgb, direct_render_with(&v, 32, 40.0, tf));
+    assert_ne!(rgb, direct_render(&v, 32, 40.0), "not the built-in preset");
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
