@@ -19,6 +19,9 @@ use crate::volume::{Volume, VoxelData};
 pub const BLOCK_SHIFT: u32 = 2;
 /// Side of a block in cells.
 pub const BLOCK_SIZE: usize = 1 << BLOCK_SHIFT;
+/// Most kept 4³ blocks whose sub-blocks [`BlockMask::refine`] tests (≈ 0.35 s of work on
+/// this 2-core machine; a 256³ paper set keeps at most 130 k).
+pub const REFINE_MAX_BLOCKS: usize = 1 << 21;
 
 /// Eight bits per block, blocks x fastest: block `(bx, by, bz)` is `i = bx + nx·(by +
 /// ny·bz)`, and its sub-block `(sx, sy, sz)` (each 0 or 1) is bit `8i + sx + 2sy + 4sz`.
@@ -173,8 +176,19 @@ impl BlockMask {
     }
 
     /// Clears the sub-blocks of kept blocks whose voxels (cells and upper apron) `test`
-    /// finds empty. `volume` must be the one the occupancy was built on.
-    pub fn refine(&mut self, volume: &Volume, test: &RangeTest) {
+    /// finds empty. `volume` must be the one the occupancy was built on. Skipped (the
+    /// mask stays at 4³) when more than [`REFINE_MAX_BLOCKS`] blocks are kept: it reads
+    /// 125 voxels per kept block, ≈ 170 ns each here, once per transfer function, which
+    /// would make editing one on a large dense volume sluggish. Returns whether it ran.
+    pub fn refine(&mut self, volume: &Volume, test: &RangeTest) -> bool {
+        self.refine_within(volume, test, REFINE_MAX_BLOCKS)
+    }
+
+    /// [`BlockMask::refine`] with another limit on the kept blocks.
+    pub fn refine_within(&mut self, volume: &Volume, test: &RangeTest, max_blocks: usize) -> bool {
+        if self.occupied > max_blocks {
+            return false;
+        }
         match volume.data() {
             VoxelData::U8(d) => self.refine_with(d, volume.dims(), test),
             VoxelData::U16(d) => self.refine_with(d, volume.dims(), test),
@@ -185,6 +199,7 @@ impl BlockMask {
             .filter(|&i| self.byte(i) != 0)
             .count();
         self.leaf_boxes = self.boxes_of_leaves();
+        true
     }
 
     fn refine_with<T: Copy + Into<f32> + Sync>(
@@ -337,8 +352,15 @@ mod tests {
             let tree = MinMaxOctree::build(&v, BLOCK_SIZE).unwrap();
             let occ = Occupancy::classify(&tree, &table, Mode::Dvr, Emptiness::Opacity);
             let coarse = BlockMask::from_occupancy(&occ);
+            let test = RangeTest::new(&table, Mode::Dvr, Emptiness::Opacity);
+            let mut capped = coarse.clone();
+            let ran = capped.refine_within(&v, &test, coarse.occupied.saturating_sub(1));
+            assert_eq!(ran, coarse.occupied == 0);
+            if !ran {
+                assert_eq!(capped, coarse, "over the limit the mask stays at 4³");
+            }
             let mut mask = coarse.clone();
-            mask.refine(&v, &RangeTest::new(&table, Mode::Dvr, Emptiness::Opacity));
+            assert!(mask.refine(&v, &test));
             let mut cleared = 0;
             let cells = dims.map(|n| n.saturating_sub(1).max(1));
             for k in 0..cells[2] {
