@@ -10,15 +10,20 @@ use volcast::phantom::shepp_logan;
 use volcast::presets::preset;
 use volcast::{Camera, EngineKind, Mode, RenderOptions, Renderer, Scene};
 
+/// The option that selects `level`.
+fn choice(level: SimdLevel) -> SimdChoice {
+    match level {
+        SimdLevel::Scalar => SimdChoice::Scalar,
+        SimdLevel::Avx2 => SimdChoice::Avx2,
+        SimdLevel::Avx512 => SimdChoice::Avx512,
+    }
+}
+
 #[test]
 fn frames_with_and_without_the_block_mask_agree() {
     let volume = Arc::new(shepp_logan(64));
     for level in available_levels() {
-        let simd = match level {
-            SimdLevel::Scalar => SimdChoice::Scalar,
-            SimdLevel::Avx2 => SimdChoice::Avx2,
-            SimdLevel::Avx512 => SimdChoice::Avx512,
-        };
+        let simd = choice(level);
         let mut skipped = 0;
         // Samples dropped without early termination: 4³ blocks only, then 2³ sub-blocks.
         let mut dropped = [0u64; 2];
@@ -103,11 +108,7 @@ fn frames_with_and_without_the_block_mask_agree() {
 fn leaf_boxes_keep_every_evaluated_sample() {
     let volume = Arc::new(shepp_logan(64));
     for level in available_levels() {
-        let simd = match level {
-            SimdLevel::Scalar => SimdChoice::Scalar,
-            SimdLevel::Avx2 => SimdChoice::Avx2,
-            SimdLevel::Avx512 => SimdChoice::Avx512,
-        };
+        let simd = choice(level);
         let mut handed = [0u64; 2];
         for mode in [Mode::Dvr, Mode::Mip] {
             let mut scene = Scene::new(volume.clone(), preset("shepp-logan").unwrap());

@@ -285,6 +285,26 @@ mod tests {
         Volume::new(dims, VoxelData::U8(d.into())).unwrap()
     }
 
+    /// The table, the 4³ occupancy and the (unrefined) mask of `v` under a ramp from
+    /// transparent at `from` to opaque at 255.
+    fn classified(v: &Volume, from: f64) -> (ClassificationTable, Occupancy, BlockMask) {
+        let tf = TransferFunction::new(
+            "t",
+            Domain::Absolute,
+            vec![
+                [0.0, 0.0, 0.0, 0.0, 0.0],
+                [from, 1.0, 1.0, 1.0, 0.0],
+                [255.0, 1.0, 1.0, 1.0, 1.0],
+            ],
+        )
+        .unwrap();
+        let table = ClassificationTable::new(&tf, v.value_range(), 1.0);
+        let tree = MinMaxOctree::build(v, BLOCK_SIZE).unwrap();
+        let occ = Occupancy::classify(&tree, &table, Mode::Dvr, Emptiness::Opacity);
+        let mask = BlockMask::from_occupancy(&occ);
+        (table, occ, mask)
+    }
+
     #[test]
     fn samples_in_cleared_blocks_are_transparent_and_bits_match_leaves() {
         let dims = [23, 19, 17];
@@ -292,20 +312,7 @@ mod tests {
         let VoxelData::U8(data) = v.data() else {
             unreachable!()
         };
-        let tf = TransferFunction::new(
-            "t",
-            Domain::Absolute,
-            vec![
-                [0.0, 0.0, 0.0, 0.0, 0.0],
-                [90.0, 1.0, 1.0, 1.0, 0.0],
-                [255.0, 1.0, 1.0, 1.0, 1.0],
-            ],
-        )
-        .unwrap();
-        let table = ClassificationTable::new(&tf, v.value_range(), 1.0);
-        let tree = MinMaxOctree::build(&v, BLOCK_SIZE).unwrap();
-        let occ = Occupancy::classify(&tree, &table, Mode::Dvr, Emptiness::Opacity);
-        let mask = BlockMask::from_occupancy(&occ);
+        let (table, occ, mask) = classified(&v, 90.0);
         assert_eq!(mask.blocks, [6, 5, 4]);
         assert!(mask.occupied > 0 && mask.occupied < occ.leaf.len());
         let mut seen = [0usize; 2];
@@ -338,20 +345,7 @@ mod tests {
             let VoxelData::U8(data) = v.data() else {
                 unreachable!()
             };
-            let tf = TransferFunction::new(
-                "t",
-                Domain::Absolute,
-                vec![
-                    [0.0, 0.0, 0.0, 0.0, 0.0],
-                    [120.0, 1.0, 1.0, 1.0, 0.0],
-                    [255.0, 1.0, 1.0, 1.0, 1.0],
-                ],
-            )
-            .unwrap();
-            let table = ClassificationTable::new(&tf, v.value_range(), 1.0);
-            let tree = MinMaxOctree::build(&v, BLOCK_SIZE).unwrap();
-            let occ = Occupancy::classify(&tree, &table, Mode::Dvr, Emptiness::Opacity);
-            let coarse = BlockMask::from_occupancy(&occ);
+            let (table, _, coarse) = classified(&v, 120.0);
             let test = RangeTest::new(&table, Mode::Dvr, Emptiness::Opacity);
             let mut capped = coarse.clone();
             let ran = capped.refine_within(&v, &test, coarse.occupied.saturating_sub(1));
