@@ -415,12 +415,7 @@ impl<'a> KernelContext<'a> {
         options: &RenderOptions,
         layout: &'a VolumeLayout,
     ) -> KernelContext<'a> {
-        let hold = if layout.is_for(&scene.volume) {
-            LayoutHold::Borrowed(layout)
-        } else {
-            LayoutHold::Owned(VolumeLayout::linear(scene.volume.clone()))
-        };
-        KernelContext::build(scene, options, hold, None)
+        KernelContext::with_tables(scene, options, layout, None)
     }
 
     /// [`KernelContext::with_layout`] reusing `tables` from an earlier context when they
