@@ -331,12 +331,11 @@ enum LayoutHold<'a> {
 /// [`KernelContext::with_tables`] takes them back.
 #[derive(Clone)]
 pub struct KernelTables {
-    key: (
-        crate::transfer::TransferFunction,
-        (f64, f64),
-        f64,
-        Option<crate::Lighting>,
-    ),
+    /// What they were built from: transfer function, value range, step, lighting.
+    tf: crate::transfer::TransferFunction,
+    range: (f64, f64),
+    step_voxels: f64,
+    lighting: Option<crate::Lighting>,
     table: Arc<ClassificationTable>,
     chan: Arc<[Vec<f32>; 4]>,
     rgb10: Arc<Vec<u32>>,
@@ -344,22 +343,6 @@ pub struct KernelTables {
 }
 
 impl KernelTables {
-    fn key_of(
-        scene: &Scene,
-    ) -> (
-        crate::transfer::TransferFunction,
-        (f64, f64),
-        f64,
-        Option<crate::Lighting>,
-    ) {
-        (
-            scene.tf.clone(),
-            scene.volume.value_range(),
-            scene.step_voxels,
-            scene.lighting,
-        )
-    }
-
     fn build(scene: &Scene) -> KernelTables {
         let table =
             ClassificationTable::new(&scene.tf, scene.volume.value_range(), scene.step_voxels);
@@ -375,7 +358,10 @@ impl KernelTables {
             })
             .collect();
         KernelTables {
-            key: KernelTables::key_of(scene),
+            tf: scene.tf.clone(),
+            range: scene.volume.value_range(),
+            step_voxels: scene.step_voxels,
+            lighting: scene.lighting,
             table: Arc::new(table),
             chan: Arc::new(chan),
             rgb10: Arc::new(rgb10),
@@ -385,7 +371,11 @@ impl KernelTables {
 
     /// Whether these tables are the ones `scene` needs.
     pub fn fits(&self, scene: &Scene) -> bool {
-        self.key == KernelTables::key_of(scene)
+        // Compared in place: no copy of the transfer function per frame.
+        self.tf == scene.tf
+            && self.range == scene.volume.value_range()
+            && self.step_voxels == scene.step_voxels
+            && self.lighting == scene.lighting
     }
 }
 
