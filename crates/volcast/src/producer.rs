@@ -478,13 +478,18 @@ impl Geometry<'_> {
         }
         let dims = self.volume.dims();
         let (mut lo, mut hi) = (lo.to_array(), hi.to_array());
+        // Leaves are two blocks a side (`KernelContext::leaf_boxes_for` checks it);
+        // a box unit is a sub-block of `SUB` cells.
+        const SUB: usize = crate::kernel::blocks::BLOCK_SIZE / 2;
         for a in 0..3 {
-            let origin = 8 * l[a];
+            let origin = self.occ.leaf_size * l[a];
             if b.lo[a] > 0 {
-                lo[a] = (origin + 2 * b.lo[a] as usize) as f64;
+                lo[a] = (origin + SUB * b.lo[a] as usize) as f64;
             }
-            let top_cell = origin + 2 * b.hi[a] as usize + 1;
-            if b.hi[a] < 3 && top_cell < dims[a].saturating_sub(2) {
+            let top_cell = origin + SUB * b.hi[a] as usize + SUB - 1;
+            if (b.hi[a] as usize) < self.occ.leaf_size / SUB - 1
+                && top_cell < dims[a].saturating_sub(2)
+            {
                 hi[a] = (top_cell + 1) as f64;
             }
         }
