@@ -6,7 +6,8 @@
 //!   pixel's ray (Revelles et al. 2000, with mirroring for negative directions) emitting
 //!   the occupied leaves it crosses;
 //! - **frustum** (approximation, conservative, the default): per `k × k` subtile, every
-//!   occupied leaf whose box meets the frustum of the subtile's pixel rays; each leaf
+//!   occupied leaf whose box meets the frustum of the subtile's pixel rays (found by
+//!   their image footprints, [`crate::engine::bins`]); each leaf
 //!   becomes the depth interval no ray of the subtile can leave while inside it;
 //! - **corners** (approximation, the paper's literal scheme): the leaves crossed by the
 //!   subtile's 4 corner rays, each projected onto its corner ray's direction, united.
@@ -364,31 +365,7 @@ impl Frustum {
     #[inline]
     pub fn depth(&self, lo: Vec3, hi: Vec3) -> (f64, f64) {
         match self.apex {
-            Some(e) => {
-                let near = Vec3::new(
-                    e.x.clamp(lo.x, hi.x),
-                    e.y.clamp(lo.y, hi.y),
-                    e.z.clamp(lo.z, hi.z),
-                );
-                let far = Vec3::new(
-                    if (e.x - lo.x).abs() > (hi.x - e.x).abs() {
-                        lo.x
-                    } else {
-                        hi.x
-                    },
-                    if (e.y - lo.y).abs() > (hi.y - e.y).abs() {
-                        lo.y
-                    } else {
-                        hi.y
-                    },
-                    if (e.z - lo.z).abs() > (hi.z - e.z).abs() {
-                        lo.z
-                    } else {
-                        hi.z
-                    },
-                );
-                ((near - e).length(), (far - e).length())
-            }
+            Some(e) => apex_depth(e, lo, hi),
             None => project(lo, hi, Vec3::ZERO, self.dir),
         }
     }
@@ -401,6 +378,30 @@ impl Frustum {
             None => ray.origin.dot(self.dir),
         }
     }
+}
+
+/// The distances from `e` to the nearest and farthest points of a box: any ray from `e`
+/// is inside the box only at such `t`.
+#[inline]
+pub fn apex_depth(e: Vec3, lo: Vec3, hi: Vec3) -> (f64, f64) {
+    let near = Vec3::new(
+        e.x.clamp(lo.x, hi.x),
+        e.y.clamp(lo.y, hi.y),
+        e.z.clamp(lo.z, hi.z),
+    );
+    let far_of = |e: f64, lo: f64, hi: f64| {
+        if (e - lo).abs() > (hi - e).abs() {
+            lo
+        } else {
+            hi
+        }
+    };
+    let far = Vec3::new(
+        far_of(e.x, lo.x, hi.x),
+        far_of(e.y, lo.y, hi.y),
+        far_of(e.z, lo.z, hi.z),
+    );
+    ((near - e).length(), (far - e).length())
 }
 
 /// `[min, max]` of `(x − o)·d` over the box.
@@ -418,47 +419,56 @@ pub fn project(lo: Vec3, hi: Vec3, o: Vec3, d: Vec3) -> (f64, f64) {
 }
 
 impl Geometry<'_> {
-    /// Every occupied grid cell whose (clipped) box meets `f`: calls `emit(cell, lo, hi)`
-    /// with the model-space box.
-    pub fn frustum_cells(&self, f: &Frustum, emit: &mut impl FnMut([u32; 3], Vec3, Vec3)) {
-        self.frustum_node(f, self.occ.depth, [0, 0, 0], emit);
-    }
-
-    fn frustum_node(
+    /// Every occupied grid cell of the real leaves in slab `z` (and of the ghost cells
+    /// beside them at the volume's faces) with a non-empty (clipped, narrowed) box: calls
+    /// `emit(cell, lo, hi)` with the model-space box.
+    pub fn occupied_cells_of_leaf_slab(
         &self,
-        f: &Frustum,
-        level: u32,
-        c: [u32; 3],
+        z: usize,
         emit: &mut impl FnMut([u32; 3], Vec3, Vec3),
     ) {
-        if !self.occ.node(level, c) {
-            return;
-        }
-        let Some((lo, hi)) = self.cell_box(level, c) else {
-            return;
+        let n = self.occ.leaves;
+        // A real leaf's grid cell is one more; the ghost cells 0 and n + 1 share the
+        // occupancy of the first and last real leaves.
+        let beside = |l: usize, n: usize| -> ([u32; 3], usize) {
+            let g = l as u32 + 1;
+            match (l == 0, l + 1 == n) {
+                (true, true) => ([g, 0, n as u32 + 1], 3),
+                (true, false) => ([g, 0, 0], 2),
+                (false, true) => ([g, n as u32 + 1, 0], 2),
+                (false, false) => ([g, 0, 0], 1),
+            }
         };
-        let (lo, hi) = match (level, self.tight) {
-            (0, Some(t)) => match self.tighten(t, c, lo, hi) {
-                Some(b) => b,
-                None => return,
-            },
-            _ => (lo, hi),
-        };
-        let (lo, hi) = (lo.mul(self.spacing), hi.mul(self.spacing));
-        if !f.meets(lo, hi) {
-            return;
+        let (gz, nz) = beside(z, n[2]);
+        for y in 0..n[1] {
+            let (gy, ny) = beside(y, n[1]);
+            let row = n[0] * (y + n[1] * z);
+            for x in 0..n[0] {
+                if !self.occ.leaf[row + x] {
+                    continue;
+                }
+                let (gx, nx) = beside(x, n[0]);
+                for &cz in &gz[..nz] {
+                    for &cy in &gy[..ny] {
+                        for &cx in &gx[..nx] {
+                            if let Some((lo, hi)) = self.leaf_cell_box([cx, cy, cz]) {
+                                emit([cx, cy, cz], lo.mul(self.spacing), hi.mul(self.spacing));
+                            }
+                        }
+                    }
+                }
+            }
         }
-        if level == 0 {
-            emit(c, lo, hi);
-            return;
-        }
-        for ch in 0..8u32 {
-            let cc = [
-                2 * c[0] + (ch & 1),
-                2 * c[1] + ((ch >> 1) & 1),
-                2 * c[2] + ((ch >> 2) & 1),
-            ];
-            self.frustum_node(f, level - 1, cc, emit);
+    }
+
+    /// The index-space box of level-0 cell `c` (of an occupied leaf), narrowed to its
+    /// kept sub-blocks when the producer has leaf boxes; `None` when empty.
+    #[inline]
+    fn leaf_cell_box(&self, c: [u32; 3]) -> Option<(Vec3, Vec3)> {
+        let (lo, hi) = self.cell_box(0, c)?;
+        match self.tight {
+            Some(t) => self.tighten(t, c, lo, hi),
+            None => Some((lo, hi)),
         }
     }
 

@@ -2,6 +2,7 @@
 //! [`crate::classify`]; they differ in how much work they skip and how they schedule it.
 
 pub mod audit;
+pub mod bins;
 pub mod conventional;
 pub mod plan;
 pub mod reference;

@@ -15,9 +15,8 @@ use crate::segments::{merge_intervals, push_range, RayWork, TileWork, NO_TABLE};
 use crate::tiles::{effective_tile, tiles_in_z_order, Tile};
 use crate::VolcastError;
 
-/// Frustum corners sit this far (in pixels) outside the subtile's outermost pixel
-/// centres, so rounding cannot put a pixel ray outside its frustum.
-const FRUSTUM_MARGIN_PX: f64 = 0.01;
+use super::bins::{Bins, MARGIN_PX};
+use std::sync::OnceLock;
 
 /// Largest total size of the refining tables of one tile's work item.
 const MAX_TABLE_BYTES_PER_TILE: u64 = 64 << 20;
@@ -30,6 +29,11 @@ pub struct FramePlan<'a> {
     /// The refining hash, when refining applies (k > 1 and `options.refine`).
     pub hash: Option<LeafHash>,
     pub leaf_size: usize,
+    /// The tiles' side (edge tiles are cut by the image).
+    tile_side: u32,
+    /// The frustum scheme's candidate leaves by tile, built by the first producer that
+    /// needs them (after the engine has set the leaf boxes).
+    bins: OnceLock<Bins>,
 }
 
 /// Reusable buffers of one producer.
@@ -39,7 +43,6 @@ pub struct Scratch {
     corners: Vec<Vec<(f64, f64)>>,
     corner_tables: Vec<BitTable>,
     corner_hit: Vec<bool>,
-    candidates: Vec<([u32; 3], crate::math::Vec3, crate::math::Vec3)>,
 }
 
 impl<'a> FramePlan<'a> {
@@ -95,6 +98,8 @@ impl<'a> FramePlan<'a> {
             scheme: options.approximation,
             hash,
             leaf_size: occ.leaf_size,
+            tile_side: tile,
+            bins: OnceLock::new(),
         })
     }
 
@@ -114,10 +119,11 @@ impl<'a> FramePlan<'a> {
         // With the frustum scheme a ray is set up only when its subtile has work: the
         // pixels of empty subtiles (often most of a tile) stay transparent unvisited.
         let lazy = k > 1 && !g.occ.is_empty() && self.scheme == Approximation::Frustum;
+        let unset = lazy.then(|| g.ray_at(0.5, 0.5));
         for py in tile.y0..tile.y0 + tile.h {
             for px in tile.x0..tile.x0 + tile.w {
-                let (ray, span) = if lazy {
-                    (g.ray_at(0.5, 0.5), None)
+                let (ray, span) = if let Some(ray) = unset {
+                    (ray, None)
                 } else {
                     let ray = g.ray_at(px as f64 + 0.5, py as f64 + 0.5);
                     (ray, sample_span(g.volume, &ray, dt))
@@ -147,9 +153,8 @@ impl<'a> FramePlan<'a> {
                 work.tables.push(BitTable::new(h.bits));
             }
         }
-        match self.scheme {
-            Approximation::Corners => self.corner_rays(work, scratch, sx, sy),
-            Approximation::Frustum => self.tile_candidates(tile, scratch),
+        if self.scheme == Approximation::Corners {
+            self.corner_rays(work, scratch, sx, sy);
         }
         for b in 0..sy {
             for a in 0..sx {
@@ -159,8 +164,11 @@ impl<'a> FramePlan<'a> {
                     (y0 + k).min(tile.y0 + tile.h),
                 );
                 let sub = (a + b * sx) as usize;
-                let offset_ortho = match self.scheme {
-                    Approximation::Frustum => self.frustum(work, scratch, sub, [x0, y0, x1, y1]),
+                let binned = match self.scheme {
+                    Approximation::Frustum => {
+                        self.frustum(work, scratch, sub, [x0, y0, x1, y1]);
+                        true
+                    }
                     Approximation::Corners => {
                         scratch.intervals.clear();
                         let cw = (sx + 1) as usize;
@@ -176,7 +184,7 @@ impl<'a> FramePlan<'a> {
                             }
                         }
                         merge_intervals(&mut scratch.intervals);
-                        None
+                        false
                     }
                 };
                 if lazy && scratch.intervals.is_empty() {
@@ -191,9 +199,9 @@ impl<'a> FramePlan<'a> {
                             rw.span = sample_span(g.volume, &rw.ray, dt);
                         }
                         let Some(span) = rw.span else { continue };
-                        let off = match &offset_ortho {
-                            Some(f) => f.offset(&rw.ray),
-                            None => 0.0,
+                        let off = match binned {
+                            true => self.bins().offset(rw.ray.origin),
+                            false => 0.0,
                         };
                         let first = work.ranges.len();
                         for &(a, b) in &scratch.intervals {
@@ -228,13 +236,12 @@ impl<'a> FramePlan<'a> {
         }
     }
 
-    /// Conservative approximation: the subtile's frustum against the octree. Fills
-    /// `scratch.intervals` with merged depth intervals; returns the frustum (whose
-    /// offset turns a depth into `t` on each ray).
-    /// The frustum of the pixel rectangle `r` = [x0, y0, x1, y1).
+    /// The frustum of the pixel rectangle `r` = [x0, y0, x1, y1): its corner rays lie
+    /// [`MARGIN_PX`] outside the outermost pixel centres, so rounding cannot put a pixel
+    /// ray outside it.
     fn rect_frustum(&self, r: [u32; 4]) -> Frustum {
         let g = &self.geo;
-        let m = FRUSTUM_MARGIN_PX;
+        let m = MARGIN_PX;
         let (xa, ya) = (r[0] as f64 + 0.5 - m, r[1] as f64 + 0.5 - m);
         let (xb, yb) = (r[2] as f64 - 0.5 + m, r[3] as f64 - 0.5 + m);
         Frustum::new(
@@ -248,40 +255,43 @@ impl<'a> FramePlan<'a> {
         )
     }
 
-    /// The occupied leaves meeting the tile's frustum: every leaf that meets one of its
-    /// subtiles' frusta is among them (a subtile's rays lie inside the tile's).
-    fn tile_candidates(&self, tile: crate::tiles::Tile, scratch: &mut Scratch) {
-        let f = self.rect_frustum([tile.x0, tile.y0, tile.x0 + tile.w, tile.y0 + tile.h]);
-        scratch.candidates.clear();
-        let c = &mut scratch.candidates;
-        self.geo
-            .frustum_cells(&f, &mut |cell, lo, hi| c.push((cell, lo, hi)));
+    /// The frustum scheme's candidates (built on first use).
+    fn bins(&self) -> &Bins {
+        self.bins
+            .get_or_init(|| Bins::build(&self.geo, &self.tiles, self.tile_side))
     }
 
-    fn frustum(
-        &self,
-        work: &mut TileWork,
-        scratch: &mut Scratch,
-        sub: usize,
-        r: [u32; 4],
-    ) -> Option<Frustum> {
+    /// Conservative approximation: the occupied leaves that may meet the rays of the
+    /// subtile `r` = [x0, y0, x1, y1) of tile `work`, as merged depth intervals in
+    /// `scratch.intervals` (see [`Bins`]); marks their refining bits.
+    fn frustum(&self, work: &mut TileWork, scratch: &mut Scratch, sub: usize, r: [u32; 4]) {
         let g = &self.geo;
-        let f = self.rect_frustum(r);
+        let bins = self.bins();
         work.frusta += 1;
         scratch.intervals.clear();
         let intervals = &mut scratch.intervals;
         let mut table = self.hash.as_ref().map(|_| &mut work.tables[sub]);
-        for &(cell, lo, hi) in &scratch.candidates {
-            if !f.meets(lo, hi) {
-                continue;
-            }
-            intervals.push(f.depth(lo, hi));
+        let mut mark = |cell| {
             if let (Some(h), Some(t)) = (&self.hash, table.as_deref_mut()) {
                 g.mark(h, t, cell);
             }
+        };
+        for f in bins.of_tile(work.index) {
+            if f.overlaps(r) {
+                intervals.push(f.depth);
+                mark(f.cell);
+            }
+        }
+        if !bins.straddling.is_empty() {
+            let frustum = self.rect_frustum(r);
+            for (f, [lo, hi]) in &bins.straddling {
+                if frustum.meets(*lo, *hi) {
+                    intervals.push(f.depth);
+                    mark(f.cell);
+                }
+            }
         }
         merge_intervals(intervals);
-        Some(f)
     }
 
     /// The paper's corner rays of a tile: every k-th ray from the tile's corner.

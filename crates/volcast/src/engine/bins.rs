@@ -1,0 +1,445 @@
+//! The frustum approximation's candidate leaves, found once per frame.
+//!
+//! Every occupied leaf (narrowed to its kept sub-blocks when the producer has leaf boxes)
+//! is projected onto the image, and its footprint — the pixel centres whose rays may meet
+//! its box — is filed under each tile it overlaps. A subtile's candidates are then the
+//! tile's leaves whose footprint overlaps the subtile's pixels. For a box in front of the
+//! eye this is the same test as the subtile frustum's four side planes (the box meets
+//! each plane's inner half-space exactly when its projection reaches past the plane's
+//! image line, and the projection of a box spans the range of its corners'), so the
+//! candidates are the same leaves, found without an octree walk per tile and four plane
+//! tests per leaf and subtile. Leaves that reach the eye's plane (a camera inside the
+//! volume) have no bounded projection: every subtile tests them against its frustum.
+
+use crate::camera::{Camera, Projection};
+use crate::math::{ceil_fast, floor_fast, Vec3};
+use crate::producer::{apex_depth, project, Geometry};
+use crate::tiles::Tile;
+
+/// Pixel centres within this distance of a footprint count as inside it (the frustum
+/// scheme's margin: rounding cannot put a pixel ray outside its leaf's footprint).
+pub const MARGIN_PX: f64 = 0.01;
+
+/// One occupied leaf's place on the image and along the rays.
+#[derive(Debug, Clone, Copy)]
+pub struct Footprint {
+    /// Traversal-grid cell (for the refining hash).
+    pub cell: [u32; 3],
+    /// Pixel columns and rows (inclusive) whose centre rays may meet the box.
+    pub px: [u32; 2],
+    pub py: [u32; 2],
+    /// Depth interval of the box: distance from the eye (perspective) or position along
+    /// the common direction (orthographic; subtract [`Bins::offset`] for `t`).
+    pub depth: (f64, f64),
+}
+
+impl Footprint {
+    /// Whether the footprint overlaps the pixel rectangle `[x0, x1) × [y0, y1)`.
+    #[inline]
+    pub fn overlaps(&self, r: [u32; 4]) -> bool {
+        self.px[0] < r[2] && self.px[1] >= r[0] && self.py[0] < r[3] && self.py[1] >= r[1]
+    }
+}
+
+/// A leaf reaching the eye's plane and its model-space box.
+pub type Straddler = (Footprint, [Vec3; 2]);
+
+/// The frame's footprints filed by tile.
+pub struct Bins {
+    /// Tile `i`'s footprints are `items[start[i]..start[i + 1]]`: copies, so that a tile
+    /// reads its own contiguously.
+    start: Vec<u32>,
+    items: Vec<Footprint>,
+    /// Leaves reaching the eye's plane, with their model-space boxes: candidates of
+    /// every tile, tested against each subtile's frustum.
+    pub straddling: Vec<Straddler>,
+    /// Orthographic: the rays' common direction (a depth minus `origin · dir` is `t`).
+    pub ortho_dir: Option<Vec3>,
+}
+
+impl Bins {
+    /// Projects the occupied leaves of `g` and files them under `tiles` (square tiles of
+    /// side `side`, edge tiles cut by the image).
+    pub fn build(g: &Geometry, tiles: &[Tile], side: u32) -> Bins {
+        let cam = g.camera;
+        let (w, h) = (cam.width(), cam.height());
+        let proj = Projector::new(g, cam);
+        let ortho_dir = g.orthographic.then(|| g.ray_at(0.5, 0.5).dir);
+        let apex = (!g.orthographic).then(|| g.ray_at(0.5, 0.5).origin);
+        // By slab of leaves (a parallel split measured no faster here: the build takes
+        // about a millisecond, and waking a pool costs a good part of that).
+        let slabs: Vec<(Vec<Footprint>, Vec<Straddler>)> = (0..g.occ.leaves[2])
+            .map(|z| {
+                let (mut seen, mut straddling) = (Vec::new(), Vec::new());
+                g.occupied_cells_of_leaf_slab(z, &mut |cell, lo, hi| {
+                    let depth = match (apex, ortho_dir) {
+                        (Some(e), _) => apex_depth(e, lo, hi),
+                        (None, Some(d)) => project(lo, hi, Vec3::ZERO, d),
+                        (None, None) => unreachable!("a camera is perspective or orthographic"),
+                    };
+                    let f = Footprint {
+                        cell,
+                        px: [0, w - 1],
+                        py: [0, h - 1],
+                        depth,
+                    };
+                    match proj.rect(lo, hi) {
+                        Seen::Behind => {}
+                        Seen::Straddles => straddling.push((f, [lo, hi])),
+                        Seen::At(r) => {
+                            if let (Some(px), Some(py)) =
+                                (pixel_range(r[0], r[2], w), pixel_range(r[1], r[3], h))
+                            {
+                                seen.push(Footprint { px, py, ..f });
+                            }
+                        }
+                    }
+                });
+                (seen, straddling)
+            })
+            .collect();
+        let leaves: Vec<Footprint> = slabs.iter().flat_map(|s| s.0.iter().copied()).collect();
+        let straddling = slabs.into_iter().flat_map(|s| s.1).collect();
+        // Tile (tx, ty) of the grid → its index in `tiles`.
+        let (nx, ny) = (w.div_ceil(side) as usize, h.div_ceil(side) as usize);
+        let mut index = vec![u32::MAX; nx * ny];
+        for (i, t) in tiles.iter().enumerate() {
+            index[(t.x0 / side) as usize + nx * (t.y0 / side) as usize] = i as u32;
+        }
+        let each = |f: &Footprint, visit: &mut dyn FnMut(usize)| {
+            for ty in f.py[0] / side..=f.py[1] / side {
+                for tx in f.px[0] / side..=f.px[1] / side {
+                    visit(index[tx as usize + nx * ty as usize] as usize);
+                }
+            }
+        };
+        let mut start = vec![0u32; tiles.len() + 1];
+        for f in &leaves {
+            each(f, &mut |t| start[t + 1] += 1);
+        }
+        for i in 0..tiles.len() {
+            start[i + 1] += start[i];
+        }
+        let mut fill = start.clone();
+        // Every slot is overwritten below.
+        let mut items = vec![EMPTY; start[tiles.len()] as usize];
+        for f in &leaves {
+            each(f, &mut |t| {
+                items[fill[t] as usize] = *f;
+                fill[t] += 1;
+            });
+        }
+        Bins {
+            start,
+            items,
+            straddling,
+            ortho_dir,
+        }
+    }
+
+    /// The footprints filed under tile `i`.
+    pub fn of_tile(&self, i: usize) -> &[Footprint] {
+        &self.items[self.start[i] as usize..self.start[i + 1] as usize]
+    }
+
+    /// What to subtract from a footprint's depth to get `t` along `ray`'s direction.
+    #[inline]
+    pub fn offset(&self, origin: Vec3) -> f64 {
+        self.ortho_dir.map_or(0.0, |d| origin.dot(d))
+    }
+}
+
+const EMPTY: Footprint = Footprint {
+    cell: [0; 3],
+    px: [0; 2],
+    py: [0; 2],
+    depth: (0.0, 0.0),
+};
+
+/// The pixels (inclusive, clamped to `0..n`) whose centres `p + 0.5` lie within
+/// [`MARGIN_PX`] of `[a, b]`; `None` when there are none.
+fn pixel_range(a: f64, b: f64, n: u32) -> Option<[u32; 2]> {
+    let lo = ceil_fast(a - MARGIN_PX - 0.5).max(0.0);
+    let hi = floor_fast(b + MARGIN_PX - 0.5).min(n as f64 - 1.0);
+    (lo <= hi).then_some([lo as u32, hi as u32])
+}
+
+/// Where a box lands on the image.
+enum Seen {
+    /// Wholly behind the eye's plane: no ray reaches it.
+    Behind,
+    /// Reaching the eye's plane: its projection is unbounded.
+    Straddles,
+    /// The bounding rectangle `[x0, y0, x1, y1]` of its projection, in continuous pixel
+    /// coordinates (those of `RayGen::ray_at`).
+    At([f64; 4]),
+}
+
+/// Model space to continuous pixel coordinates: the inverse of `RayGen::ray_at`.
+struct Projector {
+    /// The camera's right, up and forward axes as linear forms of a model-space point:
+    /// `coef[i] · p + base[i]` is the point's coordinate along axis `i`, from the eye.
+    coef: [Vec3; 3],
+    base: [f64; 3],
+    ortho: bool,
+    /// Perspective: tan(fov/2); orthographic: half the view height.
+    t: f64,
+    aspect: f64,
+    w: f64,
+    h: f64,
+}
+
+impl Projector {
+    fn new(g: &Geometry, cam: &Camera) -> Projector {
+        // A model-space point p is the world point D·p + o.
+        let dt = g.volume.direction().transpose();
+        let rel = Vec3::from(g.volume.origin()) - cam.eye();
+        let axes = [cam.right(), cam.up(), cam.forward()];
+        let (t, ortho) = match cam.projection() {
+            Projection::Perspective { fov_y_deg } => ((fov_y_deg * 0.5).to_radians().tan(), false),
+            Projection::Orthographic { view_height } => (view_height * 0.5, true),
+        };
+        let (w, h) = (cam.width() as f64, cam.height() as f64);
+        Projector {
+            coef: axes.map(|a| dt * a),
+            base: axes.map(|a| rel.dot(a)),
+            ortho,
+            t,
+            aspect: w / h,
+            w,
+            h,
+        }
+    }
+
+    fn rect(&self, lo: Vec3, hi: Vec3) -> Seen {
+        // The three forms at the eight corners (bit a of k: the high side on axis a).
+        let mut v = [[0.0f64; 8]; 3];
+        for (i, vi) in v.iter_mut().enumerate() {
+            let c = self.coef[i];
+            let at = self.base[i] + c.dot(lo);
+            let d = [
+                c.x * (hi.x - lo.x),
+                c.y * (hi.y - lo.y),
+                c.z * (hi.z - lo.z),
+            ];
+            for (k, x) in vi.iter_mut().enumerate() {
+                *x = at
+                    + if k & 1 != 0 { d[0] } else { 0.0 }
+                    + if k & 2 != 0 { d[1] } else { 0.0 }
+                    + if k & 4 != 0 { d[2] } else { 0.0 };
+            }
+        }
+        if !self.ortho {
+            // Depths below this are treated as on the eye's plane.
+            let near = 1e-9 * (1.0 + self.base[2].abs() + (hi - lo).length());
+            if v[2].iter().all(|&z| z <= 0.0) {
+                return Seen::Behind;
+            }
+            if v[2].iter().any(|&z| z <= near) {
+                return Seen::Straddles;
+            }
+        }
+        let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+        // x = (sx + 1)·w/2 and y = (1 − sy)·h/2 of `RayGen::ray_at`, with sx and sy the
+        // right and up coordinates over the view's half extent (times the depth).
+        let (kx, ky) = (0.5 * self.w / (self.t * self.aspect), 0.5 * self.h / self.t);
+        for ((&right, &up), &depth) in v[0].iter().zip(&v[1]).zip(&v[2]) {
+            let s = if self.ortho { 1.0 } else { 1.0 / depth };
+            let x = right * s * kx + 0.5 * self.w;
+            let y = 0.5 * self.h - up * s * ky;
+            (x0, x1, y0, y1) = (x0.min(x), x1.max(x), y0.min(y), y1.max(y));
+        }
+        Seen::At([x0, y0, x1, y1])
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::camera::Orbit;
+    use crate::octree::{MinMaxOctree, Occupancy};
+    use crate::producer::Frustum;
+    use crate::tiles::tiles_in_z_order;
+    use crate::volume::{Volume, VoxelData};
+
+    /// A volume with scattered occupied leaves, oblique and anisotropic.
+    fn volume() -> (Volume, Occupancy) {
+        let n = 40;
+        let mut d = vec![0u8; n * n * n];
+        for (i, x) in d.iter_mut().enumerate() {
+            if (i * 7919) % 211 == 0 {
+                *x = 200;
+            }
+        }
+        let v = Volume::new([n, n, n], VoxelData::U8(d.into()))
+            .unwrap()
+            .with_spacing([0.7, 1.1, 1.3])
+            .unwrap()
+            .with_origin([3.0, -2.0, 1.0])
+            .unwrap()
+            .with_direction([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.2], [0.0, 0.1, 1.0]])
+            .unwrap();
+        let tree = MinMaxOctree::build(&v, 4).unwrap();
+        let leaf: Vec<bool> = tree.minmax.iter().map(|(_, hi)| hi > 0.0).collect();
+        let occ = Occupancy::from_leaves(&tree, leaf);
+        (v, occ)
+    }
+
+    fn cameras(v: &Volume) -> Vec<Camera> {
+        let mut cams = Vec::new();
+        for (az, el, zoom, ortho) in [
+            (10.0, 20.0, 1.0, false),
+            (90.0, 0.0, 1.3, true),
+            (200.0, -35.0, 2.5, false),
+            (300.0, 60.0, 0.7, true),
+        ] {
+            let o = Orbit {
+                azimuth_deg: az,
+                elevation_deg: el,
+                zoom,
+                orthographic: ortho,
+                ..Orbit::default()
+            };
+            cams.push(Camera::orbit(v, &o, 37, 29).unwrap());
+        }
+        // The eye inside the volume, looking across it: leaves around the eye straddle its
+        // plane.
+        let c = v.world_center();
+        cams.push(
+            Camera::look_at(
+                c,
+                c + Vec3::new(1.0, 0.3, -0.2),
+                Vec3::new(0.0, 0.0, 1.0),
+                Projection::Perspective { fov_y_deg: 60.0 },
+                37,
+                29,
+            )
+            .unwrap(),
+        );
+        cams
+    }
+
+    /// A point on the ray through pixel position (x, y) projects back onto (x, y).
+    #[test]
+    fn projection_inverts_the_pixel_rays() {
+        let (v, occ) = volume();
+        for cam in cameras(&v) {
+            let g = Geometry::new(&v, &occ, &cam, 1.0);
+            let p = Projector::new(&g, &cam);
+            for (x, y) in [(0.5, 0.5), (20.25, 3.75), (36.5, 28.5), (-3.0, 40.0)] {
+                let ray = g.ray_at(x, y);
+                for t in [1.0, 17.0, 60.0] {
+                    let q = ray.origin + ray.dir * t;
+                    let Seen::At(r) = p.rect(q, q) else {
+                        panic!("a point in front of the eye has a place on the image")
+                    };
+                    assert!(
+                        (r[0] - x).abs() < 1e-9 && (r[1] - y).abs() < 1e-9,
+                        "{r:?} {x} {y}"
+                    );
+                    assert_eq!((r[0], r[1]), (r[2], r[3]));
+                }
+            }
+        }
+    }
+
+    /// Whether the ray meets the box at some `t ≥ 0` (slab test, a hair conservative).
+    fn hits(ray: &crate::camera::Ray, lo: Vec3, hi: Vec3) -> bool {
+        let (mut t0, mut t1) = (0.0f64, f64::INFINITY);
+        for a in 0..3 {
+            let (o, d) = (ray.origin.get(a), ray.dir.get(a));
+            let (l, h) = (lo.get(a) - 1e-9, hi.get(a) + 1e-9);
+            if d.abs() < 1e-300 {
+                if o < l || o > h {
+                    return false;
+                }
+                continue;
+            }
+            let (a0, a1) = ((l - o) / d, (h - o) / d);
+            t0 = t0.max(a0.min(a1));
+            t1 = t1.min(a0.max(a1));
+        }
+        t0 <= t1
+    }
+
+    /// Every subtile's candidates include each occupied leaf one of its pixel rays passes
+    /// through (brute force, ray against box), and are no more than the leaves its frustum
+    /// meets (the plane test the footprints replace), give or take a leaf at an edge.
+    #[test]
+    fn candidates_hold_every_leaf_a_pixel_ray_meets() {
+        let (v, occ) = volume();
+        let mut straddled = false;
+        for (ci, cam) in cameras(&v).into_iter().enumerate() {
+            let g = Geometry::new(&v, &occ, &cam, 1.0);
+            let side = 16;
+            let tiles = tiles_in_z_order(cam.width(), cam.height(), side).unwrap();
+            let bins = Bins::build(&g, &tiles, side);
+            straddled |= !bins.straddling.is_empty();
+            let mut boxes = Vec::new();
+            for z in 0..occ.leaves[2] {
+                g.occupied_cells_of_leaf_slab(z, &mut |c, lo, hi| boxes.push((c, lo, hi)));
+            }
+            let (mut beyond, mut hit_total) = (0, 0);
+            for (i, t) in tiles.iter().enumerate() {
+                for r in [
+                    [t.x0, t.y0, t.x0 + t.w, t.y0 + t.h],
+                    [t.x0 + 2, t.y0 + 1, t.x0 + 7, t.y0 + 4],
+                ] {
+                    let r = [r[0], r[1], r[2].min(t.x0 + t.w), r[3].min(t.y0 + t.h)];
+                    if r[0] >= r[2] || r[1] >= r[3] {
+                        continue;
+                    }
+                    let m = MARGIN_PX;
+                    let (xa, ya) = (r[0] as f64 + 0.5 - m, r[1] as f64 + 0.5 - m);
+                    let (xb, yb) = (r[2] as f64 - 0.5 + m, r[3] as f64 - 0.5 + m);
+                    let f = Frustum::new(
+                        [
+                            g.ray_at(xa, ya),
+                            g.ray_at(xb, ya),
+                            g.ray_at(xb, yb),
+                            g.ray_at(xa, yb),
+                        ],
+                        g.orthographic,
+                    );
+                    let mut got: Vec<[u32; 3]> = bins
+                        .of_tile(i)
+                        .iter()
+                        .filter(|b| b.overlaps(r))
+                        .map(|b| b.cell)
+                        .collect();
+                    got.extend(
+                        bins.straddling
+                            .iter()
+                            .filter(|(_, [lo, hi])| f.meets(*lo, *hi))
+                            .map(|(b, _)| b.cell),
+                    );
+                    for &(c, lo, hi) in &boxes {
+                        let hit = (r[1]..r[3]).any(|y| {
+                            (r[0]..r[2])
+                                .any(|x| hits(&g.ray_at(x as f64 + 0.5, y as f64 + 0.5), lo, hi))
+                        });
+                        if hit {
+                            hit_total += 1;
+                            assert!(
+                                got.contains(&c),
+                                "camera {ci} tile {i} rect {r:?}: leaf {c:?} missed"
+                            );
+                        }
+                        if got.contains(&c) && !f.meets(lo, hi) {
+                            beyond += 1;
+                        }
+                    }
+                }
+            }
+            assert!(hit_total > 0, "camera {ci} sees some leaves");
+            assert!(
+                beyond * 100 <= hit_total,
+                "camera {ci}: {beyond} candidates beyond the frusta"
+            );
+        }
+        assert!(
+            straddled,
+            "the camera inside the volume has leaves on its plane"
+        );
+    }
+}
