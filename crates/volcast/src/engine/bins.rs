@@ -11,6 +11,9 @@
 //! tests per leaf and subtile. Leaves that reach the eye's plane (a camera inside the
 //! volume) have no bounded projection: every subtile tests them against its frustum.
 
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{Mutex, OnceLock};
+
 use crate::camera::{Camera, Projection};
 use crate::math::{ceil_fast, floor_fast, Vec3};
 use crate::producer::{apex_depth, project, Geometry};
@@ -57,49 +60,126 @@ pub struct Bins {
     pub ortho_dir: Option<Vec3>,
 }
 
-impl Bins {
-    /// Projects the occupied leaves of `g` and files them under `tiles` (square tiles of
-    /// side `side`, edge tiles cut by the image).
-    pub fn build(g: &Geometry, tiles: &[Tile], side: u32) -> Bins {
-        let cam = g.camera;
-        let (w, h) = (cam.width(), cam.height());
-        let proj = Projector::new(g, cam);
-        let ortho_dir = g.orthographic.then(|| g.ray_at(0.5, 0.5).dir);
-        let apex = (!g.orthographic).then(|| g.ray_at(0.5, 0.5).origin);
-        // By slab of leaves (a parallel split measured no faster here: the build takes
-        // about a millisecond, and waking a pool costs a good part of that).
-        let slabs: Vec<(Vec<Footprint>, Vec<Straddler>)> = (0..g.occ.leaves[2])
-            .map(|z| {
-                let (mut seen, mut straddling) = (Vec::new(), Vec::new());
-                g.occupied_cells_of_leaf_slab(z, &mut |cell, lo, hi| {
-                    let depth = match (apex, ortho_dir) {
-                        (Some(e), _) => apex_depth(e, lo, hi),
-                        (None, Some(d)) => project(lo, hi, Vec3::ZERO, d),
-                        (None, None) => unreachable!("a camera is perspective or orthographic"),
-                    };
-                    let f = Footprint {
-                        cell,
-                        px: [0, w - 1],
-                        py: [0, h - 1],
-                        depth,
-                    };
-                    match proj.rect(lo, hi) {
-                        Seen::Behind => {}
-                        Seen::Straddles => straddling.push((f, [lo, hi])),
-                        Seen::At(r) => {
-                            if let (Some(px), Some(py)) =
-                                (pixel_range(r[0], r[2], w), pixel_range(r[1], r[3], h))
-                            {
-                                seen.push(Footprint { px, py, ..f });
-                            }
-                        }
+/// One slab of leaves' footprints.
+struct Slab {
+    z: usize,
+    seen: Vec<Footprint>,
+    straddling: Vec<Straddler>,
+}
+
+/// Builds a frame's [`Bins`] with the help of every producer that asks for them before
+/// they are ready: each projects slabs of leaves (taken from a shared counter) until none
+/// are left, then one of them files the footprints by tile while the others wait.
+/// Splitting this way costs nothing when one thread asks (a thread pool, woken per frame,
+/// measured no faster than one thread here).
+#[derive(Default)]
+pub struct BinsBuilder {
+    next: AtomicUsize,
+    done: AtomicUsize,
+    slabs: Mutex<Vec<Slab>>,
+    bins: OnceLock<Bins>,
+}
+
+impl BinsBuilder {
+    /// The bins of `g` over `tiles` (square tiles of side `side`, edge tiles cut by the
+    /// image), built on first use.
+    pub fn get(&self, g: &Geometry, tiles: &[Tile], side: u32) -> &Bins {
+        if let Some(b) = self.bins.get() {
+            return b;
+        }
+        let n = g.occ.leaves[2];
+        let view = View::new(g);
+        loop {
+            let z = self.next.fetch_add(1, Ordering::Relaxed);
+            if z >= n {
+                break;
+            }
+            let slab = view.slab(g, z);
+            self.slabs.lock().expect("no panic while held").push(slab);
+            self.done.fetch_add(1, Ordering::Release);
+        }
+        self.bins.get_or_init(|| {
+            // The slabs other producers took are being projected: wait for them.
+            while self.done.load(Ordering::Acquire) < n {
+                std::thread::yield_now();
+            }
+            let mut slabs = std::mem::take(&mut *self.slabs.lock().expect("no panic while held"));
+            // The same bins whoever projected what.
+            slabs.sort_unstable_by_key(|s| s.z);
+            Bins::file(slabs, &view, tiles, side)
+        })
+    }
+}
+
+/// What projecting needs of one frame.
+struct View {
+    proj: Projector,
+    apex: Option<Vec3>,
+    ortho_dir: Option<Vec3>,
+    w: u32,
+    h: u32,
+}
+
+impl View {
+    fn new(g: &Geometry) -> View {
+        View {
+            proj: Projector::new(g, g.camera),
+            apex: (!g.orthographic).then(|| g.ray_at(0.5, 0.5).origin),
+            ortho_dir: g.orthographic.then(|| g.ray_at(0.5, 0.5).dir),
+            w: g.camera.width(),
+            h: g.camera.height(),
+        }
+    }
+
+    /// The footprints of the occupied leaves in slab `z`.
+    fn slab(&self, g: &Geometry, z: usize) -> Slab {
+        let (w, h) = (self.w, self.h);
+        let (mut seen, mut straddling) = (Vec::new(), Vec::new());
+        g.occupied_cells_of_leaf_slab(z, &mut |cell, lo, hi| {
+            let depth = match (self.apex, self.ortho_dir) {
+                (Some(e), _) => apex_depth(e, lo, hi),
+                (None, Some(d)) => project(lo, hi, Vec3::ZERO, d),
+                (None, None) => unreachable!("a camera is perspective or orthographic"),
+            };
+            let f = Footprint {
+                cell,
+                px: [0, w - 1],
+                py: [0, h - 1],
+                depth,
+            };
+            match self.proj.rect(lo, hi) {
+                Seen::Behind => {}
+                Seen::Straddles => straddling.push((f, [lo, hi])),
+                Seen::At(r) => {
+                    if let (Some(px), Some(py)) =
+                        (pixel_range(r[0], r[2], w), pixel_range(r[1], r[3], h))
+                    {
+                        seen.push(Footprint { px, py, ..f });
                     }
-                });
-                (seen, straddling)
-            })
-            .collect();
-        let leaves: Vec<Footprint> = slabs.iter().flat_map(|s| s.0.iter().copied()).collect();
-        let straddling = slabs.into_iter().flat_map(|s| s.1).collect();
+                }
+            }
+        });
+        Slab {
+            z,
+            seen,
+            straddling,
+        }
+    }
+}
+
+impl Bins {
+    /// Projects the occupied leaves of `g` and files them under `tiles` (one thread).
+    pub fn build(g: &Geometry, tiles: &[Tile], side: u32) -> Bins {
+        let b = BinsBuilder::default();
+        b.get(g, tiles, side);
+        b.bins.into_inner().expect("built")
+    }
+
+    /// Files the slabs' footprints under the tiles they overlap.
+    fn file(slabs: Vec<Slab>, view: &View, tiles: &[Tile], side: u32) -> Bins {
+        let (w, h) = (view.w, view.h);
+        let leaves: Vec<Footprint> = slabs.iter().flat_map(|s| s.seen.iter().copied()).collect();
+        let straddling = slabs.into_iter().flat_map(|s| s.straddling).collect();
         // Tile (tx, ty) of the grid → its index in `tiles`.
         let (nx, ny) = (w.div_ceil(side) as usize, h.div_ceil(side) as usize);
         let mut index = vec![u32::MAX; nx * ny];
@@ -133,7 +213,7 @@ impl Bins {
             start,
             items,
             straddling,
-            ortho_dir,
+            ortho_dir: view.ortho_dir,
         }
     }
 

@@ -15,8 +15,7 @@ use crate::segments::{merge_intervals, push_range, RayWork, TileWork, NO_TABLE};
 use crate::tiles::{effective_tile, tiles_in_z_order, Tile};
 use crate::VolcastError;
 
-use super::bins::{Bins, MARGIN_PX};
-use std::sync::OnceLock;
+use super::bins::{Bins, BinsBuilder, MARGIN_PX};
 
 /// Largest total size of the refining tables of one tile's work item.
 const MAX_TABLE_BYTES_PER_TILE: u64 = 64 << 20;
@@ -31,9 +30,9 @@ pub struct FramePlan<'a> {
     pub leaf_size: usize,
     /// The tiles' side (edge tiles are cut by the image).
     tile_side: u32,
-    /// The frustum scheme's candidate leaves by tile, built by the first producer that
-    /// needs them (after the engine has set the leaf boxes).
-    bins: OnceLock<Bins>,
+    /// The frustum scheme's candidate leaves by tile, built by the producers that first
+    /// need them (after the engine has set the leaf boxes).
+    bins: BinsBuilder,
 }
 
 /// Reusable buffers of one producer.
@@ -99,7 +98,7 @@ impl<'a> FramePlan<'a> {
             hash,
             leaf_size: occ.leaf_size,
             tile_side: tile,
-            bins: OnceLock::new(),
+            bins: BinsBuilder::default(),
         })
     }
 
@@ -257,8 +256,7 @@ impl<'a> FramePlan<'a> {
 
     /// The frustum scheme's candidates (built on first use).
     fn bins(&self) -> &Bins {
-        self.bins
-            .get_or_init(|| Bins::build(&self.geo, &self.tiles, self.tile_side))
+        self.bins.get(&self.geo, &self.tiles, self.tile_side)
     }
 
     /// Conservative approximation: the occupied leaves that may meet the rays of the
