@@ -79,7 +79,7 @@ fn sweep(paper: bool) {
             }
             // The audit of the conservative scheme (with refining) on this view.
             let a_opts = RenderOptions {
-                k: [2, 4, 8][i % 3],
+                k: [2, 4, 8, 16][i % 4],
                 prop1: if i % 2 == 0 {
                     Prop1Policy::Always
                 } else {

@@ -4,6 +4,7 @@
 pub mod audit;
 pub mod bins;
 pub mod conventional;
+pub mod coverage;
 pub mod plan;
 pub mod reference;
 pub mod streaming;

@@ -15,7 +15,8 @@ use crate::segments::{merge_intervals, push_range, RayWork, TileWork, NO_TABLE};
 use crate::tiles::{effective_tile, tiles_in_z_order, Tile};
 use crate::VolcastError;
 
-use super::bins::{Bins, BinsBuilder, MARGIN_PX};
+use super::bins::{Bins, BinsBuilder, Footprint, MARGIN_PX};
+use super::coverage::{self, Coverage};
 
 /// Largest total size of the refining tables of one tile's work item.
 const MAX_TABLE_BYTES_PER_TILE: u64 = 64 << 20;
@@ -42,6 +43,10 @@ pub struct Scratch {
     corners: Vec<Vec<(f64, f64)>>,
     corner_tables: Vec<BitTable>,
     corner_hit: Vec<bool>,
+    /// The frustum scheme's candidates of the current subtile, by depth.
+    footprints: Vec<Footprint>,
+    /// Which of them each pixel of the subtile sees, per 64 (when it is at most 8 × 8).
+    coverage: Vec<Coverage>,
 }
 
 impl<'a> FramePlan<'a> {
@@ -170,6 +175,7 @@ impl<'a> FramePlan<'a> {
                     }
                     Approximation::Corners => {
                         scratch.intervals.clear();
+                        scratch.footprints.clear();
                         let cw = (sx + 1) as usize;
                         let c = [a as usize, a as usize + 1];
                         let r = [b as usize, b as usize + 1];
@@ -186,7 +192,7 @@ impl<'a> FramePlan<'a> {
                         false
                     }
                 };
-                if lazy && scratch.intervals.is_empty() {
+                if lazy && scratch.intervals.is_empty() && scratch.footprints.is_empty() {
                     continue;
                 }
                 for py in y0..y1 {
@@ -203,8 +209,49 @@ impl<'a> FramePlan<'a> {
                             false => 0.0,
                         };
                         let first = work.ranges.len();
-                        for &(a, b) in &scratch.intervals {
-                            push_range(&mut work.ranges, first, &span, dt, a - off, b - off);
+                        if binned {
+                            // The leaves whose footprint holds this pixel (found without
+                            // a branch per leaf: which ones is unpredictable), merged on
+                            // the way (they are sorted by where they start).
+                            let mut run: Option<(f64, f64)> = None;
+                            for (ci, chunk) in scratch.footprints.chunks(64).enumerate() {
+                                let mut hits = match scratch.coverage.get(ci) {
+                                    Some(c) => c.at(px - x0, py - y0),
+                                    None => chunk.iter().enumerate().fold(0u64, |h, (i, f)| {
+                                        let inside = (px >= f.px[0])
+                                            & (px <= f.px[1])
+                                            & (py >= f.py[0])
+                                            & (py <= f.py[1]);
+                                        h | (inside as u64) << i
+                                    }),
+                                };
+                                while hits != 0 {
+                                    let (a, b) = chunk[hits.trailing_zeros() as usize].depth;
+                                    hits &= hits - 1;
+                                    run = match run {
+                                        Some((ra, rb)) if a <= rb => Some((ra, rb.max(b))),
+                                        Some((ra, rb)) => {
+                                            push_range(
+                                                &mut work.ranges,
+                                                first,
+                                                &span,
+                                                dt,
+                                                ra - off,
+                                                rb - off,
+                                            );
+                                            Some((a, b))
+                                        }
+                                        None => Some((a, b)),
+                                    };
+                                }
+                            }
+                            if let Some((ra, rb)) = run {
+                                push_range(&mut work.ranges, first, &span, dt, ra - off, rb - off);
+                            }
+                        } else {
+                            for &(a, b) in &scratch.intervals {
+                                push_range(&mut work.ranges, first, &span, dt, a - off, b - off);
+                            }
                         }
                         rw.first = first as u32;
                         rw.len = (work.ranges.len() - first) as u32;
@@ -267,7 +314,8 @@ impl<'a> FramePlan<'a> {
         let bins = self.bins();
         work.frusta += 1;
         scratch.intervals.clear();
-        let intervals = &mut scratch.intervals;
+        scratch.footprints.clear();
+        let footprints = &mut scratch.footprints;
         let mut table = self.hash.as_ref().map(|_| &mut work.tables[sub]);
         let mut mark = |cell| {
             if let (Some(h), Some(t)) = (&self.hash, table.as_deref_mut()) {
@@ -276,7 +324,7 @@ impl<'a> FramePlan<'a> {
         };
         for f in bins.of_tile(work.index) {
             if f.overlaps(r) {
-                intervals.push(f.depth);
+                footprints.push(*f);
                 mark(f.cell);
             }
         }
@@ -284,12 +332,23 @@ impl<'a> FramePlan<'a> {
             let frustum = self.rect_frustum(r);
             for (f, [lo, hi]) in &bins.straddling {
                 if frustum.meets(*lo, *hi) {
-                    intervals.push(f.depth);
+                    footprints.push(*f);
                     mark(f.cell);
                 }
             }
         }
-        merge_intervals(intervals);
+        footprints.sort_unstable_by(|a, b| a.depth.0.total_cmp(&b.depth.0));
+        scratch.coverage.clear();
+        if r[2] - r[0] <= coverage::SIDE && r[3] - r[1] <= coverage::SIDE {
+            let clip = |p: [u32; 2], lo: u32, hi: u32| [p[0].max(lo) - lo, p[1].min(hi - 1) - lo];
+            for chunk in scratch.footprints.chunks(64) {
+                scratch.coverage.push(Coverage::new(
+                    chunk
+                        .iter()
+                        .map(|f| (clip(f.px, r[0], r[2]), clip(f.py, r[1], r[3]))),
+                ));
+            }
+        }
     }
 
     /// The paper's corner rays of a tile: every k-th ray from the tile's corner.
