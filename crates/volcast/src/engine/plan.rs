@@ -199,6 +199,13 @@ impl<'a> FramePlan<'a> {
                     for px in x0..x1 {
                         let ri = ((py - tile.y0) * tile.w + (px - tile.x0)) as usize;
                         let rw = &mut work.rays[ri];
+                        // A pixel no candidate's footprint holds needs no ray.
+                        if binned
+                            && !scratch.coverage.is_empty()
+                            && scratch.coverage.iter().all(|c| c.at(px - x0, py - y0) == 0)
+                        {
+                            continue;
+                        }
                         if lazy {
                             rw.ray = g.ray_at(px as f64 + 0.5, py as f64 + 0.5);
                             rw.span = sample_span(g.volume, &rw.ray, dt);
