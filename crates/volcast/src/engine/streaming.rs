@@ -28,10 +28,9 @@ use crate::VolcastError;
 /// Entries of each consumer's queue: the Cell's SPE mailbox holds 4.
 pub const QUEUE_DEPTH: usize = 4;
 
-/// What a worker hands back: rendered tiles and its accounting.
+/// What a worker hands back: its accounting (its tiles went straight into the frame).
 #[derive(Default)]
 struct WorkerOut {
-    tiles: Vec<(usize, Vec<[f32; 4]>)>,
     produce: Duration,
     consume: Duration,
     wait: Duration,
@@ -59,9 +58,12 @@ pub fn render(
         plan.geo.tight = kernel.leaf_boxes_for(occ);
     }
     let workers = options.threads.unwrap_or_else(default_threads);
+    // Workers copy each finished tile into the frame under this lock (a few hundred
+    // nanoseconds per tile): no tile keeps a buffer of its own until the frame is done.
+    let frame = Mutex::new(Frame::new(camera.width(), camera.height()));
     let (outs, producer_busy) = match options.pipeline {
         Pipeline::Fused => (
-            fused(&plan, kernel, options.assignment, workers),
+            fused(&plan, kernel, options.assignment, workers, &frame),
             Vec::new(),
         ),
         Pipeline::Split => split(
@@ -70,9 +72,12 @@ pub fn render(
             options.assignment,
             options.producers,
             workers,
+            &frame,
         ),
     };
-    let mut frame = Frame::new(camera.width(), camera.height());
+    let frame = frame
+        .into_inner()
+        .expect("no worker panicked while copying");
     let mut stats = Stats {
         engine: "streaming".into(),
         simd: kernel.simd_name().into(),
@@ -85,9 +90,6 @@ pub fn render(
         ..Stats::default()
     };
     for o in &outs {
-        for (idx, px) in &o.tiles {
-            blit(&mut frame, &plan, *idx, px);
-        }
         stats.consumer_busy_ms.push(ms(o.consume));
         stats.consumer_wait_ms.push(ms(o.wait));
         stats.rays_traversed += o.rays_traversed;
@@ -139,7 +141,7 @@ pub(crate) fn default_threads() -> usize {
         .unwrap_or(1)
 }
 
-pub(crate) fn blit(frame: &mut Frame, plan: &FramePlan, idx: usize, px: &[[f32; 4]]) {
+fn blit(frame: &mut Frame, plan: &FramePlan, idx: usize, px: &[[f32; 4]]) {
     let t = plan.tiles[idx];
     let width = frame.width() as usize;
     let pixels = frame.pixels_mut();
@@ -154,24 +156,25 @@ fn fused(
     kernel: &KernelContext,
     assignment: Assignment,
     workers: usize,
+    frame: &Mutex<Frame>,
 ) -> Vec<WorkerOut> {
     let queue = TileQueue::new(assignment, plan.tiles.len(), workers);
     let run = |w: usize| {
         let mut out = WorkerOut::default();
         let mut work = TileWork::default();
         let mut scratch = Scratch::default();
+        let mut px = Vec::new();
         for idx in queue.for_worker(w) {
             let t0 = Instant::now();
             plan.produce(idx, &mut work, &mut scratch);
             let t1 = Instant::now();
-            let mut px = Vec::with_capacity(work.rays.len());
             consume(plan, kernel, &work, &mut px, &mut out.counters);
+            blit(&mut frame.lock().expect("frame lock"), plan, idx, &px);
             out.consume += t1.elapsed();
             out.produce += t1 - t0;
             out.rays_traversed += work.rays_traversed;
             out.frusta += work.frusta;
             out.segments += work.segments;
-            out.tiles.push((idx, px));
         }
         out
     };
@@ -196,6 +199,7 @@ fn split(
     assignment: Assignment,
     producers: usize,
     consumers: usize,
+    frame: &Mutex<Frame>,
 ) -> (Vec<WorkerOut>, Vec<Duration>) {
     let n_tiles = plan.tiles.len();
     // Static: producer p makes tiles p, p + P, ...; tile i goes to consumer i mod C.
@@ -242,19 +246,24 @@ fn split(
                 let rx = &shared[if shared.len() == 1 { 0 } else { c }];
                 s.spawn(move || {
                     let mut out = WorkerOut::default();
+                    let mut px = Vec::new();
                     loop {
                         let t0 = Instant::now();
                         let got = rx.lock().expect("queue lock").recv();
                         out.wait += t0.elapsed();
                         let Ok(work) = got else { break };
                         let t1 = Instant::now();
-                        let mut px = Vec::with_capacity(work.rays.len());
                         consume(plan, kernel, &work, &mut px, &mut out.counters);
+                        blit(
+                            &mut frame.lock().expect("frame lock"),
+                            plan,
+                            work.index,
+                            &px,
+                        );
                         out.consume += t1.elapsed();
                         out.rays_traversed += work.rays_traversed;
                         out.frusta += work.frusta;
                         out.segments += work.segments;
-                        out.tiles.push((work.index, px));
                     }
                     out
                 })
