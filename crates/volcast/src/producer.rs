@@ -42,13 +42,19 @@ pub struct RayGen {
     vol_origin: Vec3,
 }
 
+/// The view's half extent at unit depth (perspective: tan(fov/2)) or in world units
+/// (orthographic: half the view height), and whether it is orthographic.
+pub fn half_extent(p: Projection) -> (f64, bool) {
+    match p {
+        Projection::Perspective { fov_y_deg } => ((fov_y_deg * 0.5).to_radians().tan(), false),
+        Projection::Orthographic { view_height } => (view_height * 0.5, true),
+    }
+}
+
 impl RayGen {
     pub fn new(volume: &Volume, camera: &Camera) -> RayGen {
         let (w, h) = (camera.width() as f64, camera.height() as f64);
-        let (t, ortho) = match camera.projection() {
-            Projection::Perspective { fov_y_deg } => ((fov_y_deg * 0.5).to_radians().tan(), false),
-            Projection::Orthographic { view_height } => (view_height * 0.5, true),
-        };
+        let (t, ortho) = half_extent(camera.projection());
         RayGen {
             w,
             h,

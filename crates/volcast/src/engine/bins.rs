@@ -14,9 +14,9 @@
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Mutex, OnceLock};
 
-use crate::camera::{Camera, Projection};
+use crate::camera::Camera;
 use crate::math::{ceil_fast, floor_fast, Vec3};
-use crate::producer::{apex_depth, project, Geometry};
+use crate::producer::{apex_depth, half_extent, project, Geometry};
 use crate::tiles::Tile;
 
 /// Pixel centres within this distance of a footprint count as inside it (the frustum
@@ -275,10 +275,7 @@ impl Projector {
         let dt = g.volume.direction().transpose();
         let rel = Vec3::from(g.volume.origin()) - cam.eye();
         let axes = [cam.right(), cam.up(), cam.forward()];
-        let (t, ortho) = match cam.projection() {
-            Projection::Perspective { fov_y_deg } => ((fov_y_deg * 0.5).to_radians().tan(), false),
-            Projection::Orthographic { view_height } => (view_height * 0.5, true),
-        };
+        let (t, ortho) = half_extent(cam.projection());
         let (w, h) = (cam.width() as f64, cam.height() as f64);
         Projector {
             coef: axes.map(|a| dt * a),
@@ -336,7 +333,7 @@ impl Projector {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::camera::Orbit;
+    use crate::camera::{Orbit, Projection};
     use crate::octree::{MinMaxOctree, Occupancy};
     use crate::producer::Frustum;
     use crate::tiles::tiles_in_z_order;
