@@ -8,7 +8,7 @@ use crate::kernel::{KernelContext, LeafFilter};
 use crate::octree::Occupancy;
 use crate::options::{Approximation, Prop1Policy, RenderOptions};
 use crate::producer::{Frustum, Geometry};
-use crate::ray::sample_span;
+use crate::ray::{sample_span, RaySpan};
 use crate::refine::{BitTable, LeafHash};
 use crate::scene::Scene;
 use crate::segments::{merge_intervals, push_range, RayWork, TileWork, NO_TABLE};
@@ -47,6 +47,57 @@ pub struct Scratch {
     footprints: Vec<Footprint>,
     /// Which of them each pixel of the subtile sees, per 64 (when it is at most 8 × 8).
     coverage: Vec<Coverage>,
+}
+
+impl Scratch {
+    /// Appends to `ranges` the samples of the pixel at `at` in the current subtile
+    /// (`px` in the image) that lie in the candidates whose footprint holds it: their
+    /// depth intervals, merged on the way (they are sorted by where they start), minus
+    /// `off`. Which candidates hold it comes from the coverage masks, or, for subtiles
+    /// larger than they cover, from compares without a branch per candidate (which ones
+    /// hold a pixel is unpredictable).
+    fn pixel_ranges(
+        &self,
+        at: [u32; 2],
+        px: [u32; 2],
+        span: &RaySpan,
+        dt: f64,
+        off: f64,
+        ranges: &mut Vec<std::ops::Range<u32>>,
+    ) {
+        let first = ranges.len();
+        let mut run: Option<(f64, f64)> = None;
+        let flush = |ranges: &mut Vec<_>, (a, b): (f64, f64)| {
+            push_range(ranges, first, span, dt, a - off, b - off);
+        };
+        for (ci, chunk) in self.footprints.chunks(64).enumerate() {
+            let mut hits = match self.coverage.get(ci) {
+                Some(c) => c.at(at[0], at[1]),
+                None => chunk.iter().enumerate().fold(0u64, |h, (i, f)| {
+                    let inside = (px[0] >= f.px[0])
+                        & (px[0] <= f.px[1])
+                        & (px[1] >= f.py[0])
+                        & (px[1] <= f.py[1]);
+                    h | (inside as u64) << i
+                }),
+            };
+            while hits != 0 {
+                let (a, b) = chunk[hits.trailing_zeros() as usize].depth;
+                hits &= hits - 1;
+                run = match run {
+                    Some((ra, rb)) if a <= rb => Some((ra, rb.max(b))),
+                    Some(done) => {
+                        flush(ranges, done);
+                        Some((a, b))
+                    }
+                    None => Some((a, b)),
+                };
+            }
+        }
+        if let Some(done) = run {
+            flush(ranges, done);
+        }
+    }
 }
 
 impl<'a> FramePlan<'a> {
@@ -217,44 +268,8 @@ impl<'a> FramePlan<'a> {
                         };
                         let first = work.ranges.len();
                         if binned {
-                            // The leaves whose footprint holds this pixel (found without
-                            // a branch per leaf: which ones is unpredictable), merged on
-                            // the way (they are sorted by where they start).
-                            let mut run: Option<(f64, f64)> = None;
-                            for (ci, chunk) in scratch.footprints.chunks(64).enumerate() {
-                                let mut hits = match scratch.coverage.get(ci) {
-                                    Some(c) => c.at(px - x0, py - y0),
-                                    None => chunk.iter().enumerate().fold(0u64, |h, (i, f)| {
-                                        let inside = (px >= f.px[0])
-                                            & (px <= f.px[1])
-                                            & (py >= f.py[0])
-                                            & (py <= f.py[1]);
-                                        h | (inside as u64) << i
-                                    }),
-                                };
-                                while hits != 0 {
-                                    let (a, b) = chunk[hits.trailing_zeros() as usize].depth;
-                                    hits &= hits - 1;
-                                    run = match run {
-                                        Some((ra, rb)) if a <= rb => Some((ra, rb.max(b))),
-                                        Some((ra, rb)) => {
-                                            push_range(
-                                                &mut work.ranges,
-                                                first,
-                                                &span,
-                                                dt,
-                                                ra - off,
-                                                rb - off,
-                                            );
-                                            Some((a, b))
-                                        }
-                                        None => Some((a, b)),
-                                    };
-                                }
-                            }
-                            if let Some((ra, rb)) = run {
-                                push_range(&mut work.ranges, first, &span, dt, ra - off, rb - off);
-                            }
+                            let at = [px - x0, py - y0];
+                            scratch.pixel_ranges(at, [px, py], &span, dt, off, &mut work.ranges);
                         } else {
                             for &(a, b) in &scratch.intervals {
                                 push_range(&mut work.ranges, first, &span, dt, a - off, b - off);
@@ -314,8 +329,9 @@ impl<'a> FramePlan<'a> {
     }
 
     /// Conservative approximation: the occupied leaves that may meet the rays of the
-    /// subtile `r` = [x0, y0, x1, y1) of tile `work`, as merged depth intervals in
-    /// `scratch.intervals` (see [`Bins`]); marks their refining bits.
+    /// subtile `r` = [x0, y0, x1, y1) of tile `work` (see [`Bins`]), by depth, in
+    /// `scratch.footprints`, and which of them each pixel sees in `scratch.coverage`;
+    /// marks their refining bits.
     fn frustum(&self, work: &mut TileWork, scratch: &mut Scratch, sub: usize, r: [u32; 4]) {
         let g = &self.geo;
         let bins = self.bins();
