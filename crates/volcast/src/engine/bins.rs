@@ -7,8 +7,9 @@
 //! eye this is the same test as the subtile frustum's four side planes (the box meets
 //! each plane's inner half-space exactly when its projection reaches past the plane's
 //! image line, and the projection of a box spans the range of its corners'), so the
-//! candidates are the same leaves, found without an octree walk per tile and four plane
-//! tests per leaf and subtile. Leaves that reach the eye's plane (a camera inside the
+//! candidates are the same leaves — less those that fall between two pixel centres, which
+//! no ray samples — found without an octree walk per tile and four plane tests per leaf
+//! and subtile. Leaves that reach the eye's plane (a camera inside the
 //! volume) have no bounded projection: every subtile tests them against its frustum.
 
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -94,9 +95,11 @@ impl BinsBuilder {
             if z >= n {
                 break;
             }
+            // Counted as done even if projecting panics, so that no producer waits for
+            // it forever (the panic then ends the frame when the threads are joined).
+            let _done = Done(&self.done);
             let slab = view.slab(g, z);
             self.slabs.lock().expect("no panic while held").push(slab);
-            self.done.fetch_add(1, Ordering::Release);
         }
         self.bins.get_or_init(|| {
             // The slabs other producers took are being projected: wait for them.
@@ -108,6 +111,15 @@ impl BinsBuilder {
             slabs.sort_unstable_by_key(|s| s.z);
             Bins::file(slabs, &view, tiles, side)
         })
+    }
+}
+
+/// Counts a slab as done when dropped.
+struct Done<'a>(&'a AtomicUsize);
+
+impl Drop for Done<'_> {
+    fn drop(&mut self) {
+        self.0.fetch_add(1, Ordering::Release);
     }
 }
 
