@@ -197,6 +197,13 @@ fn configs(threads: usize) -> Vec<(&'static str, RenderOptions)> {
             }),
         ),
         (
+            "stream-pf",
+            s(RenderOptions {
+                prefetch: true,
+                ..base.clone()
+            }),
+        ),
+        (
             "stream-nopf",
             s(RenderOptions {
                 prefetch: false,
