@@ -5,7 +5,7 @@
 use std::sync::Arc;
 
 use volcast::camera::{Camera, Orbit};
-use volcast::options::{Approximation, Pipeline};
+use volcast::options::{Approximation, Pipeline, SimdChoice};
 use volcast::scene::{Clip, ClipPlane};
 use volcast::{EngineKind, Mode, RenderOptions, Renderer, Scene, Volume};
 
@@ -47,6 +47,18 @@ fn option_sets() -> Vec<RenderOptions> {
             k: 1,
             refine: false,
             pipeline: Pipeline::Split,
+            ..base.clone()
+        },
+        // Every code path of the kernel (a level the CPU lacks falls back to the best
+        // it has, so these runs still pass there).
+        RenderOptions {
+            engine: EngineKind::Streaming,
+            simd: SimdChoice::Avx2,
+            ..base.clone()
+        },
+        RenderOptions {
+            engine: EngineKind::Streaming,
+            simd: SimdChoice::Scalar,
             ..base.clone()
         },
         RenderOptions {

@@ -92,12 +92,81 @@ pub(crate) unsafe fn render(
             )
         }),
     };
+    if matches!(sh.mode, Mode::MinIp | Mode::Average) {
+        return match kind {
+            U8 => project::<U8>(sh, v, &geo, ray, ranges),
+            U16 => project::<U16>(sh, v, &geo, ray, ranges),
+            I16 => project::<I16>(sh, v, &geo, ray, ranges),
+            _ => project::<F32>(sh, v, &geo, ray, ranges),
+        };
+    }
     match kind {
         U8 => run::<U8>(sh, v, &geo, ray, ranges, filter),
         U16 => run::<U16>(sh, v, &geo, ray, ranges, filter),
         I16 => run::<I16>(sh, v, &geo, ray, ranges, filter),
         _ => run::<F32>(sh, v, &geo, ray, ranges, filter),
     }
+}
+
+/// MinIP and average intensity over every sample of the ranges, eight at a time (as the
+/// AVX-512 path's `project`).
+#[target_feature(enable = "avx2,fma,popcnt,bmi1")]
+#[inline]
+unsafe fn project<const K: u8>(
+    sh: &Shared,
+    v: &View,
+    g: &Geo,
+    ray: &RaySetup,
+    ranges: &[Range<u32>],
+) -> Raw {
+    let mut out = Raw::default();
+    let mut it = Indices::new(ranges, ray.span.count);
+    let mut idx = [0u32; W];
+    let d = ray.d.map(|x| _mm256_set1_ps(x));
+    let iota = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+    let lanes = _mm256_cvtepi32_ps(iota);
+    let minip = sh.mode == Mode::MinIp;
+    let mut least = _mm256_set1_ps(f32::INFINITY);
+    // Sums in double precision, four lanes each: a long ray adds thousands of values.
+    let mut sum = [_mm256_setzero_pd(); 2];
+    loop {
+        let (n, base, rel) = match it.run_of(W as u32) {
+            Some(first) => (W, first, lanes),
+            None => {
+                let n = it.fill(&mut idx);
+                if n == 0 {
+                    break;
+                }
+                let rel = _mm256_cvtepi32_ps(_mm256_sub_epi32(
+                    _mm256_loadu_si256(idx.as_ptr() as *const _),
+                    _mm256_set1_epi32(idx[0] as i32),
+                ));
+                (n, idx[0], rel)
+            }
+        };
+        let m = _mm256_cmpgt_epi32(_mm256_set1_epi32(n as i32), iota);
+        let b = ray.point(sh, base);
+        let p = [0, 1, 2].map(|a| _mm256_fmadd_ps(rel, d[a], _mm256_set1_ps(b[a] as f32)));
+        let (cx, fx) = cell(p[0], g.top[0], g.cmax[0]);
+        let (cy, fy) = cell(p[1], g.top[1], g.cmax[1]);
+        let (cz, fz) = cell(p[2], g.top[2], g.cmax[2]);
+        let off = offset(g, m, [cx, cy, cz]);
+        let value = trilinear::<K>(g, v, m, off, [fx, fy, fz]);
+        out.evaluated += n as u32;
+        let on = _mm256_castsi256_ps(m);
+        if minip {
+            least = _mm256_blendv_ps(least, _mm256_min_ps(least, value), on);
+        } else {
+            let kept = _mm256_and_ps(value, on);
+            sum[0] = _mm256_add_pd(sum[0], _mm256_cvtps_pd(_mm256_castps256_ps128(kept)));
+            sum[1] = _mm256_add_pd(sum[1], _mm256_cvtps_pd(_mm256_extractf128_ps::<1>(kept)));
+        }
+    }
+    out.min = -hmax(_mm256_sub_ps(_mm256_setzero_ps(), least));
+    let s = _mm256_add_pd(sum[0], sum[1]);
+    let s = _mm_add_pd(_mm256_castpd256_pd128(s), _mm256_extractf128_pd::<1>(s));
+    out.sum = _mm_cvtsd_f64(_mm_add_sd(s, _mm_unpackhi_pd(s, s)));
+    out
 }
 
 #[target_feature(enable = "avx2,fma,popcnt,bmi1")]

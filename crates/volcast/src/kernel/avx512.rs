@@ -95,12 +95,81 @@ pub(crate) unsafe fn render(
             )
         }),
     };
+    if matches!(sh.mode, Mode::MinIp | Mode::Average) {
+        return match kind {
+            U8 => project::<U8>(sh, v, &geo, ray, ranges),
+            U16 => project::<U16>(sh, v, &geo, ray, ranges),
+            I16 => project::<I16>(sh, v, &geo, ray, ranges),
+            _ => project::<F32>(sh, v, &geo, ray, ranges),
+        };
+    }
     match kind {
         U8 => run::<U8>(sh, v, &geo, ray, ranges, filter),
         U16 => run::<U16>(sh, v, &geo, ray, ranges, filter),
         I16 => run::<I16>(sh, v, &geo, ray, ranges, filter),
         _ => run::<F32>(sh, v, &geo, ray, ranges, filter),
     }
+}
+
+/// MinIP and average intensity: the least value, or the sum, of every sample in the
+/// ranges (no block mask, no early end), sixteen at a time. Its own loop, so that the
+/// compositing loop of [`run`] stays as it is.
+#[target_feature(enable = "avx512f,avx2,fma,popcnt,bmi1")]
+#[inline]
+unsafe fn project<const K: u8>(
+    sh: &Shared,
+    v: &View,
+    g: &Geo,
+    ray: &RaySetup,
+    ranges: &[Range<u32>],
+) -> Raw {
+    let mut out = Raw::default();
+    let mut it = Indices::new(ranges, ray.span.count);
+    let mut idx = [0u32; W];
+    let d = ray.d.map(|x| _mm512_set1_ps(x));
+    let iota = _mm512_setr_ps(
+        0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0, 10.0, 11.0, 12.0, 13.0, 14.0, 15.0,
+    );
+    let minip = sh.mode == Mode::MinIp;
+    let mut least = _mm512_set1_ps(f32::INFINITY);
+    // Sums in double precision, eight lanes each: a long ray adds thousands of values.
+    let mut sum = [_mm512_setzero_pd(); 2];
+    loop {
+        let (n, base, rel) = match it.run_of(W as u32) {
+            Some(first) => (W, first, iota),
+            None => {
+                let n = it.fill(&mut idx);
+                if n == 0 {
+                    break;
+                }
+                let rel = _mm512_cvtepi32_ps(_mm512_sub_epi32(
+                    _mm512_loadu_si512(idx.as_ptr() as *const _),
+                    _mm512_set1_epi32(idx[0] as i32),
+                ));
+                (n, idx[0], rel)
+            }
+        };
+        let m: __mmask16 = if n == W { 0xFFFF } else { (1u16 << n) - 1 };
+        let b = ray.point(sh, base);
+        let p = [0, 1, 2].map(|a| _mm512_fmadd_ps(rel, d[a], _mm512_set1_ps(b[a] as f32)));
+        let (cx, fx) = cell(p[0], g.top[0], g.cmax[0]);
+        let (cy, fy) = cell(p[1], g.top[1], g.cmax[1]);
+        let (cz, fz) = cell(p[2], g.top[2], g.cmax[2]);
+        let off = offset(g, m, [cx, cy, cz]);
+        let value = trilinear::<K>(g, v, m, off, [fx, fy, fz]);
+        out.evaluated += n as u32;
+        if minip {
+            least = _mm512_mask_min_ps(least, m, value, least);
+        } else {
+            let kept = _mm512_maskz_mov_ps(m, value);
+            sum[0] = _mm512_add_pd(sum[0], _mm512_cvtps_pd(_mm512_castps512_ps256(kept)));
+            let high = _mm256_castpd_ps(_mm512_extractf64x4_pd::<1>(_mm512_castps_pd(kept)));
+            sum[1] = _mm512_add_pd(sum[1], _mm512_cvtps_pd(high));
+        }
+    }
+    out.min = _mm512_reduce_min_ps(least);
+    out.sum = _mm512_reduce_add_pd(_mm512_add_pd(sum[0], sum[1]));
+    out
 }
 
 /// Lower cell corner and weight along one axis (clamped as `interp::trilinear`).

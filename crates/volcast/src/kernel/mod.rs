@@ -560,7 +560,12 @@ impl<'a> KernelContext<'a> {
                 .collect();
             &clipped
         };
-        if !matches!(self.scene.mode, Mode::Dvr | Mode::Mip) {
+        // MinIP and average read every sample of the ranges: the SIMD paths run them
+        // (without the block mask or early termination); isosurfaces, and any mode on
+        // the scalar level, take the double-precision path.
+        let simd_projection = matches!(self.scene.mode, Mode::MinIp | Mode::Average)
+            && self.level != SimdLevel::Scalar;
+        if !matches!(self.scene.mode, Mode::Dvr | Mode::Mip) && !simd_projection {
             return modes::render(
                 self.scene,
                 &self.tables.table,
@@ -624,9 +629,17 @@ impl<'a> KernelContext<'a> {
     fn finish(&self, raw: Raw) -> RayResult {
         let rgba = match self.scene.mode {
             Mode::Dvr => [raw.rgb[0], raw.rgb[1], raw.rgb[2], 1.0 - raw.transmittance],
-            Mode::Mip | Mode::MinIp | Mode::Average | Mode::Isosurface { .. } => {
+            Mode::Mip | Mode::Isosurface { .. } => {
                 let max = (raw.max != f32::NEG_INFINITY).then_some(raw.max as f64);
                 self.tables.table.projected_pixel(max)
+            }
+            Mode::MinIp => {
+                let min = (raw.min != f32::INFINITY).then_some(raw.min as f64);
+                self.tables.table.projected_pixel(min)
+            }
+            Mode::Average => {
+                let mean = (raw.evaluated > 0).then(|| raw.sum / raw.evaluated as f64);
+                self.tables.table.projected_pixel(mean)
             }
         };
         RayResult {
@@ -644,6 +657,9 @@ pub(crate) struct Raw {
     pub rgb: [f32; 3],
     pub transmittance: f32,
     pub max: f32,
+    /// MinIP: the least value; average: the sum of the values (of `evaluated` samples).
+    pub min: f32,
+    pub sum: f64,
     pub evaluated: u32,
     pub skipped: u32,
     pub block_skipped: u32,
@@ -656,6 +672,8 @@ impl Default for Raw {
             rgb: [0.0; 3],
             transmittance: 1.0,
             max: f32::NEG_INFINITY,
+            min: f32::INFINITY,
+            sum: 0.0,
             evaluated: 0,
             skipped: 0,
             block_skipped: 0,

@@ -1,7 +1,7 @@
-//! The kernel's path for the projection modes beyond DVR and MIP — minimum and average
-//! intensity, isosurfaces — in double precision, sample for sample the reference's
-//! arithmetic over the ranges the producer keeps. These modes read one value per sample
-//! and stop at most once, so they gain from empty-space skipping, not from SIMD.
+//! The kernel's double-precision path for the modes beyond DVR and MIP, sample for sample
+//! the reference's arithmetic over the ranges the producer keeps: isosurfaces on every
+//! level (they stop at the first crossing and bisect), MinIP and average on the scalar
+//! level (the AVX-512 and AVX2 paths run those two themselves, five times faster).
 
 use std::ops::Range;
 
