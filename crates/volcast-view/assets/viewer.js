@@ -150,7 +150,7 @@
     const t0 = sentAt.get(h.id);
     $("r-rtt").textContent = t0 !== undefined ? `${(now - t0).toFixed(0)} ms` : "–";
     $("r-fps").textContent = `${frameTimes.length} fps`;
-    $("r-engine").textContent = `${st.engine || "?"} · ${st.simd || "?"} · ${st.threads || "?"} threads · k ${st.k_used ?? "–"} · superseded ${h.superseded}`;
+    $("r-engine").textContent = `${st.engine || "?"} · ${st.simd || "?"} · ${st.threads || "?"} threads · k ${st.k_used ?? "–"} · superseded ${h.superseded} · cancelled ${h.cancelled ?? 0}`;
     $("r-work").textContent = `samples ${fmtCount(st.samples_evaluated || 0)} · hash-skipped ${fmtCount(st.samples_skipped_by_hash || 0)} · ` +
       `segments ${fmtCount(st.segments || 0)} · early-ended rays ${fmtCount(st.rays_terminated_early || 0)}`;
   }

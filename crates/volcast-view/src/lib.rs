@@ -37,6 +37,9 @@ pub enum ServerError {
     BadRequest(String),
     #[error("render failed: {0}")]
     Render(String),
+    /// A newer request arrived while rendering: the frame is not sent.
+    #[error("render cancelled by a newer request")]
+    Cancelled,
     #[error("encoding the frame failed: {0}")]
     Encode(String),
     #[error("cannot listen on {addr}: {source}")]
@@ -120,6 +123,10 @@ impl ServerState {
     /// WebSocket connections opened since the start.
     pub fn sessions_opened(&self) -> u64 {
         self.opened.load(Ordering::SeqCst)
+    }
+    /// Connections whose worker is rendering (or waiting for the renderer) now.
+    pub fn renders_in_progress(&self) -> usize {
+        self.rendering.load(Ordering::SeqCst)
     }
 }
 

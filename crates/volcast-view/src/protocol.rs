@@ -388,6 +388,9 @@ pub struct FrameHeader {
     pub latency_ms: f64,
     /// Requests replaced by newer ones before they were rendered, in this connection.
     pub superseded: u64,
+    /// View renders of this connection stopped part-way because a newer request came.
+    #[serde(default)]
+    pub cancelled: u64,
     /// The engine's [`volcast::Stats`] of this frame.
     pub stats: serde_json::Value,
 }
@@ -546,6 +549,7 @@ mod tests {
             encode_ms: 0.5,
             latency_ms: 2.0,
             superseded: 0,
+            cancelled: 1,
             stats: serde_json::json!({"engine": "reference"}),
         };
         let bytes = join_frame(&h, &[1, 2, 3]);

@@ -4,9 +4,11 @@
 //! Supersession: the reader puts each valid view request into a `watch` slot, which holds
 //! only the newest; the worker takes whatever is there when it is free, so requests that
 //! arrive during a render replace each other and only the last is rendered. Save requests
-//! go through a separate queue of two and are never dropped silently.
+//! go through a separate queue of two and are never dropped silently. A view render in
+//! progress (a slow full-quality frame, say) is cancelled as soon as a newer request
+//! arrives, so the user never waits for a view they have already left.
 
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
@@ -41,6 +43,8 @@ struct Counters {
     taken: AtomicU64,
     frames: AtomicU64,
     errors: AtomicU64,
+    /// View renders stopped part-way because a newer request arrived.
+    cancelled: AtomicU64,
 }
 
 impl Counters {
@@ -180,10 +184,11 @@ pub(crate) async fn run(socket: WebSocket, state: Arc<ServerState>) {
     let _ = worker.await;
     let _ = writer.await;
     log(&format!(
-        "session {session} closed: {} messages, {} frames, {} requests superseded, {} refused ({} still open)",
+        "session {session} closed: {} messages, {} frames, {} requests superseded, {} renders cancelled, {} refused ({} still open)",
         counters.messages.load(Ordering::Relaxed),
         counters.frames.load(Ordering::Relaxed),
         counters.superseded(),
+        counters.cancelled.load(Ordering::Relaxed),
         counters.errors.load(Ordering::Relaxed),
         state.active_sessions() - 1
     ));
@@ -259,6 +264,7 @@ async fn worker(
                     h,
                     step,
                     Quality::Save,
+                    None,
                     &out,
                     &counters,
                     &mut planner,
@@ -288,6 +294,7 @@ async fn worker(
                 pv.height,
                 pv.step,
                 Quality::Preview,
+                Some(req_rx.clone()),
                 &out,
                 &counters,
                 &mut planner,
@@ -325,6 +332,7 @@ async fn worker(
             r.height,
             r.step,
             Quality::Full,
+            Some(req_rx.clone()),
             &out,
             &counters,
             &mut planner,
@@ -336,7 +344,8 @@ async fn worker(
     }
 }
 
-/// Renders, encodes and sends one frame; false when the connection is gone.
+/// Renders, encodes and sends one frame; false when the connection is gone. With
+/// `newer`, the render stops (and nothing is sent) once that slot gets a newer request.
 #[allow(clippy::too_many_arguments)]
 async fn frame(
     state: &Arc<ServerState>,
@@ -345,10 +354,21 @@ async fn frame(
     height: u32,
     step: f64,
     quality: Quality,
+    newer: Option<watch::Receiver<Option<Arc<Pending>>>>,
     out: &mpsc::Sender<Message>,
     counters: &Counters,
     planner: &mut Planner,
 ) -> bool {
+    let cancel = Arc::new(AtomicBool::new(false));
+    // Sets the flag when a newer request arrives (also while waiting for the renderer).
+    let watcher = newer.map(|mut rx| {
+        let cancel = cancel.clone();
+        tokio::spawn(async move {
+            if rx.changed().await.is_ok() {
+                cancel.store(true, Ordering::Relaxed);
+            }
+        })
+    });
     state.rendering.fetch_add(1, Ordering::SeqCst);
     let guard = state.renderer.clone().lock_owned().await;
     let volume = state.config.volume.clone();
@@ -357,6 +377,7 @@ async fn frame(
         options.engine = e;
     }
     let job = p.clone();
+    let flag = cancel.clone();
     let result = tokio::task::spawn_blocking(move || {
         let mut renderer = guard;
         let r = &job.req;
@@ -370,9 +391,13 @@ async fn frame(
             scene.clip.crop = Some(crop_to_index(c, scene.volume.dims()));
         }
         let t = Instant::now();
-        let (frame, stats) = renderer
-            .render(&scene, &camera, &options)
-            .map_err(|e| ServerError::Render(e.to_string()))?;
+        renderer.set_cancel(Some(flag));
+        let rendered = renderer.render(&scene, &camera, &options);
+        renderer.set_cancel(None);
+        let (frame, stats) = rendered.map_err(|e| match e {
+            volcast::VolcastError::Cancelled => ServerError::Cancelled,
+            e => ServerError::Render(e.to_string()),
+        })?;
         let render_ms = t.elapsed().as_secs_f64() * 1e3;
         drop(renderer);
         let t = Instant::now();
@@ -383,11 +408,19 @@ async fn frame(
     })
     .await;
     state.rendering.fetch_sub(1, Ordering::SeqCst);
+    if let Some(w) = watcher {
+        w.abort();
+    }
     let result = match result {
         Ok(r) => r,
         Err(e) => Err(ServerError::Render(format!("the render task failed: {e}"))),
     };
     match result {
+        Err(ServerError::Cancelled) => {
+            // The newer request is waiting in the slot; the worker takes it next.
+            counters.cancelled.fetch_add(1, Ordering::Relaxed);
+            true
+        }
         Err(e) => {
             counters.errors.fetch_add(1, Ordering::Relaxed);
             log(&format!("request {}: {e}", p.req.id));
@@ -411,6 +444,7 @@ async fn frame(
                 encode_ms,
                 latency_ms: p.arrived.elapsed().as_secs_f64() * 1e3,
                 superseded: counters.superseded(),
+                cancelled: counters.cancelled.load(Ordering::Relaxed),
                 stats: serde_json::to_value(&stats).unwrap_or_default(),
             };
             counters.frames.fetch_add(1, Ordering::Relaxed);

@@ -344,6 +344,40 @@ async fn newer_requests_supersede_older_ones() {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_newer_request_cancels_a_slow_full_frame() {
+    let (addr, state, _stop) = start(ViewConfig::new(volume(32), "builtin:shepp-logan:32")).await;
+    let mut ws = connect(addr).await;
+    next_text(&mut ws).await;
+    // A full frame that takes seconds: the reference engine, 1536², a quarter-voxel step.
+    let mut slow = render_msg(1, 1536, 0.0);
+    slow["engine"] = "reference".into();
+    slow["step"] = 0.25.into();
+    send(&mut ws, slow).await;
+    // Without a cost model yet the server first sends a small preview of it.
+    let (h, _) = next_frame(&mut ws).await;
+    assert_eq!((h.id, h.quality, h.cancelled), (1, Quality::Preview, 0));
+    // Then it starts the full frame; a newer request arrives meanwhile.
+    let t = std::time::Instant::now();
+    while state.renders_in_progress() == 0 {
+        assert!(
+            t.elapsed() < Duration::from_secs(60),
+            "the full frame never started"
+        );
+        tokio::time::sleep(Duration::from_millis(1)).await;
+    }
+    send(&mut ws, render_msg(2, 64, 40.0)).await;
+    // The slow frame is dropped: the next frame is the new view, and says so.
+    let (h, img) = next_frame(&mut ws).await;
+    assert_eq!(h.id, 2, "{h:?}");
+    assert_eq!(h.cancelled, 1, "{h:?}");
+    if h.quality == Quality::Full {
+        let (w, hh, px) = decode_png(&img);
+        assert_eq!((w, hh), (64, 64));
+        assert_eq!(px, direct_render(&volume(32), 64, 40.0));
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn interactive_requests_get_previews_then_the_full_frame_when_input_pauses() {
     let mut config = ViewConfig::new(volume(32), "builtin:shepp-logan:32");
     config.idle_ms = 100;

@@ -18,4 +18,7 @@ pub enum VolcastError {
         "unknown built-in volume '{0}' (try builtin:shepp-logan or builtin:marschner-lobb:128)"
     )]
     UnknownBuiltin(String),
+    /// The render was stopped through [`crate::Renderer::set_cancel`] before it finished.
+    #[error("render cancelled")]
+    Cancelled,
 }

@@ -1,5 +1,6 @@
 //! The one public entry point: [`Renderer::render`].
 
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Weak};
 use std::time::Instant;
 
@@ -68,6 +69,12 @@ pub struct Renderer {
     layout: Option<(bool, usize, Arc<VolumeLayout>)>,
     /// The kernel's classification and lighting tables of the last frame.
     tables: Option<KernelTables>,
+    cancel: Option<Arc<AtomicBool>>,
+}
+
+/// Whether a render asked to stop (checked between tiles).
+pub(crate) fn stopped(stop: Option<&AtomicBool>) -> bool {
+    stop.is_some_and(|s| s.load(Ordering::Relaxed))
 }
 
 impl Renderer {
@@ -78,6 +85,14 @@ impl Renderer {
     /// Reports progress of the following renders.
     pub fn set_progress(&mut self, progress: Option<ProgressFn>) {
         self.progress = progress;
+    }
+
+    /// A flag that stops the following renders: once another thread sets it, a render in
+    /// progress finishes the tiles it has started and returns
+    /// [`VolcastError::Cancelled`] (so does every render while it stays set). An
+    /// interactive viewer sets it when a newer view arrives during a slow frame.
+    pub fn set_cancel(&mut self, flag: Option<Arc<AtomicBool>>) {
+        self.cancel = flag;
     }
 
     fn pool(&mut self, threads: Option<usize>) -> Result<&rayon::ThreadPool, VolcastError> {
@@ -210,12 +225,22 @@ impl Renderer {
     ) -> Result<(Frame, Stats), VolcastError> {
         scene.validate()?;
         options.validate()?;
+        let cancel = self.cancel.clone();
+        let stop = cancel.as_deref();
+        if stopped(stop) {
+            return Err(VolcastError::Cancelled);
+        }
         let progress = self.progress.clone();
         if options.engine == EngineKind::Reference {
             let pool = self.pool(options.threads)?;
-            return Ok(pool.install(|| {
-                engine::reference::render(scene, camera, progress.as_deref().map(|p| p as _))
-            }));
+            return pool.install(|| {
+                engine::reference::render_or_stop(
+                    scene,
+                    camera,
+                    progress.as_deref().map(|p| p as _),
+                    stop,
+                )
+            });
         }
         let setup = Instant::now();
         let occ = self.occupancy(scene, options)?;
@@ -235,10 +260,10 @@ impl Renderer {
             EngineKind::Conventional => {
                 let pool = self.pool(options.threads)?;
                 pool.install(|| {
-                    engine::conventional::render(scene, camera, options, &occ, &kernel)
+                    engine::conventional::render(scene, camera, options, &occ, &kernel, stop)
                 })?
             }
-            _ => engine::streaming::render(scene, camera, options, &occ, &kernel)?,
+            _ => engine::streaming::render(scene, camera, options, &occ, &kernel, stop)?,
         };
         stats.setup_ms = setup_ms;
         if let Some(p) = progress {

@@ -472,3 +472,59 @@ fn anisotropic_spacing_and_oblique_orientation() {
         );
     }
 }
+
+#[test]
+fn a_set_cancel_flag_stops_every_engine_and_clearing_it_renders_again() {
+    use std::sync::atomic::{AtomicBool, Ordering};
+    let v = Arc::new(shepp_logan(32));
+    let scene = Scene::new(v.clone(), preset("shepp-logan").unwrap());
+    let cam = Camera::orbit(&v, &Orbit::default(), 48, 40).unwrap();
+    let flag = Arc::new(AtomicBool::new(true));
+    let mut r = Renderer::new();
+    r.set_cancel(Some(flag.clone()));
+    let mut all = fast_engines();
+    all.push(opts(EngineKind::Reference));
+    for o in &all {
+        match r.render(&scene, &cam, o) {
+            Err(volcast::VolcastError::Cancelled) => {}
+            other => panic!("{o:?}: expected a cancelled render, got {other:?}"),
+        }
+    }
+    // Cleared, the same renderer gives what a fresh one gives.
+    flag.store(false, Ordering::Relaxed);
+    for o in &all {
+        let (got, _) = r.render(&scene, &cam, o).unwrap();
+        let (want, _) = Renderer::new().render(&scene, &cam, o).unwrap();
+        assert_eq!(diff(&got, &want), 0, "{o:?}");
+    }
+}
+
+#[test]
+fn a_cancel_during_a_render_stops_it_before_the_remaining_tiles() {
+    use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+    let v = Arc::new(shepp_logan(32));
+    let scene = Scene::new(v.clone(), preset("shepp-logan").unwrap());
+    // 16 × 16 reference tiles: 64 of them at 128².
+    let cam = Camera::orbit(&v, &Orbit::default(), 128, 128).unwrap();
+    let flag = Arc::new(AtomicBool::new(false));
+    let calls = Arc::new(AtomicU64::new(0));
+    let mut r = Renderer::new();
+    r.set_cancel(Some(flag.clone()));
+    let (f, c) = (flag.clone(), calls.clone());
+    // The first finished tile asks to stop (as a viewer does when a newer view arrives).
+    r.set_progress(Some(Arc::new(move |_, _| {
+        c.fetch_add(1, Ordering::Relaxed);
+        f.store(true, Ordering::Relaxed);
+    })));
+    let o = RenderOptions {
+        threads: Some(1),
+        ..opts(EngineKind::Reference)
+    };
+    assert!(matches!(
+        r.render(&scene, &cam, &o),
+        Err(volcast::VolcastError::Cancelled)
+    ));
+    // One thread: only the first of the 64 tiles was rendered (each reports when done);
+    // the others were skipped.
+    assert_eq!(calls.load(Ordering::Relaxed), 1);
+}

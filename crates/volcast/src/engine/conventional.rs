@@ -2,7 +2,7 @@
 //! ray traverses the octree inline just before it is rendered — no producer/consumer
 //! split, no queues, no approximation. Tiles go to the thread pool dynamically.
 
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::Instant;
 
 use rayon::prelude::*;
@@ -14,6 +14,7 @@ use crate::octree::Occupancy;
 use crate::options::RenderOptions;
 use crate::producer::Geometry;
 use crate::ray::sample_span;
+use crate::render::stopped;
 use crate::scene::Scene;
 use crate::segments::push_range;
 use crate::stats::Stats;
@@ -27,6 +28,7 @@ pub fn render(
     options: &RenderOptions,
     occ: &Occupancy,
     kernel: &KernelContext,
+    stop: Option<&AtomicBool>,
 ) -> Result<(Frame, Stats), VolcastError> {
     let start = Instant::now();
     options.validate()?;
@@ -43,6 +45,9 @@ pub fn render(
             let mut ranges = Vec::new();
             let mut px = Vec::with_capacity((t.w * t.h) as usize);
             let mut c = [0u64; 6];
+            if stopped(stop) {
+                return px;
+            }
             for y in t.y0..t.y0 + t.h {
                 for x in t.x0..t.x0 + t.w {
                     let ray = geo.ray_at(x as f64 + 0.5, y as f64 + 0.5);
@@ -74,6 +79,9 @@ pub fn render(
             px
         })
         .collect();
+    if stopped(stop) {
+        return Err(VolcastError::Cancelled);
+    }
     let mut frame = Frame::new(camera.width(), camera.height());
     for (t, px) in tiles.iter().zip(&rendered) {
         for (i, rgba) in px.iter().enumerate() {

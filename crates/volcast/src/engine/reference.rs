@@ -2,7 +2,7 @@
 //! correct image. No empty-space skipping, no early termination; every sample on the
 //! fixed grid of [`crate::ray`] is evaluated. Tiles are rendered in parallel.
 
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::Instant;
 
 use rayon::prelude::*;
@@ -14,9 +14,11 @@ use crate::frame::Frame;
 use crate::interp::{gradient, trilinear, Voxel};
 use crate::math::Vec3;
 use crate::ray::{clipped_samples, index_point, pixel_model_ray, sample_span, RaySpan};
+use crate::render::stopped;
 use crate::scene::{Mode, Scene};
 use crate::stats::Stats;
 use crate::volume::{Volume, VoxelData};
+use crate::VolcastError;
 
 /// Side of the square tiles the reference engine hands to its threads.
 const TILE: u32 = 16;
@@ -143,6 +145,17 @@ pub const ISO_BISECTIONS: usize = 12;
 
 /// Renders the whole frame on the current rayon pool.
 pub fn render(scene: &Scene, camera: &Camera, progress: Option<Progress>) -> (Frame, Stats) {
+    render_or_stop(scene, camera, progress, None).expect("nothing stops it")
+}
+
+/// [`render`], giving up with [`VolcastError::Cancelled`] once `stop` is set (checked
+/// before each tile).
+pub fn render_or_stop(
+    scene: &Scene,
+    camera: &Camera,
+    progress: Option<Progress>,
+    stop: Option<&AtomicBool>,
+) -> Result<(Frame, Stats), VolcastError> {
     let start = Instant::now();
     let volume = &*scene.volume;
     let table = ClassificationTable::new(&scene.tf, volume.value_range(), scene.step_voxels);
@@ -157,6 +170,9 @@ pub fn render(scene: &Scene, camera: &Camera, progress: Option<Progress>) -> (Fr
             let (x0, y0) = ((t % tiles_x) * TILE, (t / tiles_x) * TILE);
             let (x1, y1) = ((x0 + TILE).min(w), (y0 + TILE).min(h));
             let mut px = Vec::with_capacity(((x1 - x0) * (y1 - y0)) as usize);
+            if stopped(stop) {
+                return (x0, y0, px);
+            }
             for y in y0..y1 {
                 for x in x0..x1 {
                     px.push(render_pixel(scene, &table, camera, x, y));
@@ -169,6 +185,9 @@ pub fn render(scene: &Scene, camera: &Camera, progress: Option<Progress>) -> (Fr
             (x0, y0, px)
         })
         .collect();
+    if stopped(stop) {
+        return Err(VolcastError::Cancelled);
+    }
     let mut frame = Frame::new(w, h);
     for (x0, y0, px) in tiles {
         let tw = (x0 + TILE).min(w) - x0;
@@ -186,5 +205,5 @@ pub fn render(scene: &Scene, camera: &Camera, progress: Option<Progress>) -> (Fr
         k_used: 1,
         ..Stats::default()
     };
-    (frame, stats)
+    Ok((frame, stats))
 }

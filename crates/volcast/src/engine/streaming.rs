@@ -9,6 +9,7 @@
 //! Either way tiles go in Z order, statically (tile `i` to worker `i mod n`) or from a
 //! shared counter.
 
+use std::sync::atomic::AtomicBool;
 use std::sync::mpsc::{sync_channel, Receiver, SyncSender};
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
@@ -19,6 +20,7 @@ use crate::frame::Frame;
 use crate::kernel::KernelContext;
 use crate::octree::Occupancy;
 use crate::options::{Assignment, Pipeline, RenderOptions};
+use crate::render::stopped;
 use crate::scene::Scene;
 use crate::segments::TileWork;
 use crate::stats::{stddev_percent, Stats};
@@ -51,6 +53,7 @@ pub fn render(
     options: &RenderOptions,
     occ: &Occupancy,
     kernel: &KernelContext,
+    stop: Option<&AtomicBool>,
 ) -> Result<(Frame, Stats), VolcastError> {
     let start = Instant::now();
     let mut plan = FramePlan::new(scene, camera, options, occ, true)?;
@@ -63,7 +66,7 @@ pub fn render(
     let frame = Mutex::new(Frame::new(camera.width(), camera.height()));
     let (outs, producer_busy) = match options.pipeline {
         Pipeline::Fused => (
-            fused(&plan, kernel, options.assignment, workers, &frame),
+            fused(&plan, kernel, options.assignment, workers, &frame, stop),
             Vec::new(),
         ),
         Pipeline::Split => split(
@@ -73,8 +76,12 @@ pub fn render(
             options.producers,
             workers,
             &frame,
+            stop,
         ),
     };
+    if stopped(stop) {
+        return Err(VolcastError::Cancelled);
+    }
     let frame = frame
         .into_inner()
         .expect("no worker panicked while copying");
@@ -157,6 +164,7 @@ fn fused(
     assignment: Assignment,
     workers: usize,
     frame: &Mutex<Frame>,
+    stop: Option<&AtomicBool>,
 ) -> Vec<WorkerOut> {
     let queue = TileQueue::new(assignment, plan.tiles.len(), workers);
     let run = |w: usize| {
@@ -164,7 +172,7 @@ fn fused(
         let mut work = TileWork::default();
         let mut scratch = Scratch::default();
         let mut px = Vec::new();
-        for idx in queue.for_worker(w) {
+        for idx in queue.for_worker(w).take_while(|_| !stopped(stop)) {
             let t0 = Instant::now();
             plan.produce(idx, &mut work, &mut scratch);
             let t1 = Instant::now();
@@ -200,6 +208,7 @@ fn split(
     producers: usize,
     consumers: usize,
     frame: &Mutex<Frame>,
+    stop: Option<&AtomicBool>,
 ) -> (Vec<WorkerOut>, Vec<Duration>) {
     let n_tiles = plan.tiles.len();
     // Static: producer p makes tiles p, p + P, ...; tile i goes to consumer i mod C.
@@ -222,7 +231,7 @@ fn split(
                 s.spawn(move || {
                     let mut busy = Duration::ZERO;
                     let mut scratch = Scratch::default();
-                    for idx in queue.for_worker(p) {
+                    for idx in queue.for_worker(p).take_while(|_| !stopped(stop)) {
                         let t0 = Instant::now();
                         let mut work = TileWork::default();
                         plan.produce(idx, &mut work, &mut scratch);
