@@ -4,6 +4,7 @@
 //! CLI picks, step 1 voxel, no shading, DVR, black background, the core's default
 //! `RenderOptions`), so the same view gives the same pixels from Python and the CLI.
 
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, OnceLock};
 
 use pyo3::exceptions::{PyRuntimeError, PyTypeError};
@@ -358,13 +359,7 @@ impl PyRenderer {
         let options = options_from(&self.base, engine, threads, kwargs)?;
         let background = background.0;
         let (scene, cam) = prepare(volume, camera, tf, size, mode, step, shading)?;
-        let result = py.detach(|| {
-            let mut r = self
-                .inner
-                .lock()
-                .map_err(|_| "a previous render panicked".to_string())?;
-            r.render(&scene, &cam, &options).map_err(|e| e.to_string())
-        });
+        let result = self.render_interruptibly(py, &scene, &cam, &options)?;
         let (frame, stats) = result.map_err(|m| {
             if m.contains("panicked") {
                 PyRuntimeError::new_err(m)
@@ -379,6 +374,58 @@ impl PyRenderer {
         })
     }
 }
+
+impl PyRenderer {
+    /// Renders on a thread of its own while this one, between short waits without the
+    /// GIL, lets Python handle its signals: Ctrl-C (or a notebook's interrupt) cancels
+    /// the render at its next tile and raises `KeyboardInterrupt` here, instead of
+    /// waiting for a frame nobody wants.
+    fn render_interruptibly(
+        &self,
+        py: Python<'_>,
+        scene: &Scene,
+        cam: &volcast::Camera,
+        options: &RenderOptions,
+    ) -> PyResult<Result<(volcast::Frame, volcast::Stats), String>> {
+        let cancel = Arc::new(AtomicBool::new(false));
+        let caller = std::thread::current();
+        std::thread::scope(|s| {
+            let worker = s.spawn(|| {
+                let out = match self.inner.lock() {
+                    Err(_) => Err("a previous render panicked".to_string()),
+                    Ok(mut r) => {
+                        r.set_cancel(Some(cancel.clone()));
+                        let out = r.render(scene, cam, options).map_err(|e| e.to_string());
+                        r.set_cancel(None);
+                        out
+                    }
+                };
+                caller.unpark();
+                out
+            });
+            loop {
+                py.detach(|| {
+                    if !worker.is_finished() {
+                        std::thread::park_timeout(SIGNAL_POLL);
+                    }
+                });
+                if worker.is_finished() {
+                    return Ok(worker
+                        .join()
+                        .unwrap_or_else(|_| Err("the render panicked".to_string())));
+                }
+                if let Err(e) = py.check_signals() {
+                    cancel.store(true, Ordering::Relaxed);
+                    let _ = py.detach(|| worker.join());
+                    return Err(e);
+                }
+            }
+        })
+    }
+}
+
+/// How often a render lets Python look at its signals.
+const SIGNAL_POLL: std::time::Duration = std::time::Duration::from_millis(50);
 
 #[pymethods]
 impl PyRenderer {

@@ -108,6 +108,31 @@ def test_renderer_second_view_is_measured(capsys):
         )
 
 
+def test_ctrl_c_cancels_a_render_and_the_renderer_works_after(vol, capsys):
+    """A KeyboardInterrupt during a long render comes out of the render call, and the
+    renderer renders normally afterwards (its cancel flag is cleared, its lock free).
+    That the render stops at its next tile rather than finishing is the core's
+    `Renderer::set_cancel`, tested in crates/volcast/tests/engine_edges.rs; here the
+    time it took is only reported."""
+    import _thread
+    import threading
+
+    r = volcast.Renderer(engine="reference")
+    # Seconds of work: the reference engine, 1024², a quarter-voxel step, shaded.
+    timer = threading.Timer(0.3, _thread.interrupt_main)
+    t0 = time.perf_counter()
+    timer.start()
+    with pytest.raises(KeyboardInterrupt):
+        r.render(vol, size=(1024, 1024), step=0.25, shading=True)
+    took = time.perf_counter() - t0
+    timer.cancel()
+    small = r.render(vol, size=(24, 24))
+    fresh = volcast.Renderer(engine="reference").render(vol, size=(24, 24))
+    np.testing.assert_array_equal(small.to_float(), fresh.to_float())
+    with capsys.disabled():
+        print(f"\n[measure] Ctrl-C 0.3 s into a long render: the call returned after {took:.2f} s")
+
+
 def test_type_stubs_cover_the_native_module():
     import ast
     from pathlib import Path
