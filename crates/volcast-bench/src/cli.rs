@@ -4,8 +4,8 @@
 
 use std::path::PathBuf;
 
-use crate::{datasets, paper, peers, scale, views};
-use anyhow::{bail, Result};
+use crate::{datasets, paper, peer_runs, peers, scale, views};
+use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand};
 use volcast::options::{EngineKind, Pipeline};
 
@@ -222,6 +222,10 @@ pub struct PeersArgs {
     /// Timed frames per view and renderer.
     #[arg(long)]
     pub repeats: Option<usize>,
+    /// Whole comparisons in a row: each run's tables go to OUT/run-I/, and
+    /// OUT/summary.md gives the median and range of the ratios over the runs.
+    #[arg(long, default_value_t = 1)]
+    pub runs: usize,
     /// Settings, comma-separated: a (256², step 1, unshaded), b (512², step 0.5, shaded).
     #[arg(long, default_value = "a,b")]
     pub settings: String,
@@ -272,11 +276,35 @@ fn run_peers(a: PeersArgs) -> Result<i32> {
     }
     c.charts = !a.no_charts;
     c.command = std::env::args().collect::<Vec<_>>().join(" ");
-    let r = peers::run(&c, &mut progress)?;
-    println!("{}", peers::markdown(&r));
+    if a.runs == 0 || a.runs > 100 {
+        bail!("--runs {} must be between 1 and 100", a.runs);
+    }
+    if a.runs == 1 {
+        let r = peers::run(&c, &mut progress)?;
+        println!("{}", peers::markdown(&r));
+        eprintln!(
+            "wrote {}/peers.md, peers.json and charts",
+            c.out_dir.display()
+        );
+        return Ok(0);
+    }
+    let mut reports = Vec::with_capacity(a.runs);
+    for i in 1..=a.runs {
+        let mut run = c.clone();
+        run.out_dir = a.out.join(format!("run-{i}"));
+        eprintln!("run {i} of {}", a.runs);
+        reports.push(peers::run(&run, &mut progress)?);
+    }
+    let rows = peer_runs::summarise(&reports);
+    let md = peer_runs::markdown(&c.command, &rows, a.runs);
+    std::fs::write(a.out.join("summary.md"), &md)
+        .with_context(|| format!("cannot write {}", a.out.join("summary.md").display()))?;
+    paper::write_json(&a.out.join("summary.json"), &rows)?;
+    println!("{md}");
     eprintln!(
-        "wrote {}/peers.md, peers.json and charts",
-        c.out_dir.display()
+        "wrote {}/summary.md, summary.json and run-1 … run-{}/",
+        a.out.display(),
+        a.runs
     );
     Ok(0)
 }

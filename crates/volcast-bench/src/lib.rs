@@ -10,6 +10,7 @@ pub mod cli;
 pub mod datasets;
 pub mod measure;
 pub mod paper;
+pub mod peer_runs;
 pub mod peers;
 pub mod scale;
 pub mod summary;
