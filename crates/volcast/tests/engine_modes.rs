@@ -220,3 +220,31 @@ fn crop_and_clip_match_the_reference_in_every_mode() {
         }
     }
 }
+
+#[test]
+fn projections_take_nan_voxels_as_missing_data_as_the_reference_does() {
+    // A smooth positive field with a slab of NaN voxels through it. The projections take
+    // NaN as missing data (left out of the maximum, the minimum and the mean; a ray with
+    // nothing else shows nothing), on every code path as in the reference.
+    let n = 24;
+    let mut values = Vec::with_capacity(n * n * n);
+    for z in 0..n {
+        for y in 0..n {
+            for x in 0..n {
+                let r = ((x as f32 - 11.5).powi(2) + (y as f32 - 11.5).powi(2)).sqrt();
+                let v = 10.0 + r + 0.5 * z as f32;
+                values.push(if (9..12).contains(&x) && y > 6 {
+                    f32::NAN
+                } else {
+                    v
+                });
+            }
+        }
+    }
+    let v = Arc::new(Volume::new([n, n, n], volcast::VoxelData::F32(values.into())).unwrap());
+    for mode in [Mode::Mip, Mode::MinIp, Mode::Average] {
+        let mut scene = Scene::new(v.clone(), tf_for(mode, "grayscale"));
+        scene.mode = mode;
+        check_with("nan slab", &scene, 3, true);
+    }
+}

@@ -263,3 +263,50 @@ fn clip_plane_halves_a_constant_box() {
         "{half} {full}"
     );
 }
+
+#[test]
+fn projections_leave_nan_voxels_out() {
+    // f32 columns along y: column (1, ·, k) is 60 in front and 180 behind a NaN middle
+    // third; column (3, ·, k) is all NaN. MIP, MinIP and average see only the values.
+    let n = 6;
+    let mut d = Vec::new();
+    for _k in 0..n {
+        for j in 0..n {
+            for i in 0..n {
+                d.push(match i {
+                    1 if (2..4).contains(&j) => f32::NAN,
+                    1 if j < 2 => 60.0,
+                    1 => 180.0,
+                    3 => f32::NAN,
+                    _ => 100.0,
+                });
+            }
+        }
+    }
+    let v = Arc::new(Volume::new([n, n, n], VoxelData::F32(d.into())).unwrap());
+    let cam = column_camera(&v, n as u32);
+    let mut scene = Scene::new(v.clone(), ramp());
+    scene.step_voxels = 0.25;
+    let at = |f: &volcast::Frame, i: u32| alpha(f, n as u32, i, 2) * 255.0;
+    for (mode, want) in [(Mode::Mip, 180.0), (Mode::MinIp, 60.0)] {
+        scene.mode = mode;
+        let f = render(&scene, &cam);
+        assert!((at(&f, 1) - want).abs() < 0.5, "{mode:?}: {}", at(&f, 1));
+        assert_eq!(
+            f.get(3, 2),
+            [0.0; 4],
+            "{mode:?}: an all-NaN column shows nothing"
+        );
+        assert!((at(&f, 5) - 100.0).abs() < 0.5, "{mode:?}");
+    }
+    // The mean of the values the samples reach. Interpolating next to a NaN voxel gives
+    // NaN, so only samples in cells with two valid corners count: y ∈ [−0.5, 1) in front
+    // (60; before the first voxel centre samples clamp onto it) and y ∈ [4, 5.5] behind
+    // (180), the same length each, so the mean is 120. (With the NaN counted, it would be
+    // NaN; over every sample with NaN taken as 0, 60.)
+    scene.mode = Mode::Average;
+    let f = render(&scene, &cam);
+    let mean = at(&f, 1);
+    assert!((mean - 120.0).abs() < 0.5, "average beside NaN: {mean}");
+    assert_eq!(f.get(3, 2), [0.0; 4], "an all-NaN column shows nothing");
+}

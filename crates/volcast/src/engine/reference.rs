@@ -81,11 +81,13 @@ fn pixel<T: Voxel>(
             }
             acc.to_rgba()
         }
-        Mode::Mip => table.projected_pixel(samples.map(value_at).reduce(f64::max)),
-        Mode::MinIp => table.projected_pixel(samples.map(value_at).reduce(f64::min)),
+        // The projections take NaN voxels as missing data: a sample they reach is left
+        // out, and a ray with no other sample shows nothing.
+        Mode::Mip => table.projected_pixel(valid(samples.map(value_at)).reduce(f64::max)),
+        Mode::MinIp => table.projected_pixel(valid(samples.map(value_at)).reduce(f64::min)),
         Mode::Average => {
-            let n = samples.len();
-            let sum: f64 = samples.map(value_at).sum();
+            let (sum, n) =
+                valid(samples.map(value_at)).fold((0.0, 0u32), |(s, n), v| (s + v, n + 1));
             table.projected_pixel((n > 0).then(|| sum / n as f64))
         }
         Mode::Isosurface { value: iso } => {
@@ -94,6 +96,11 @@ fn pixel<T: Voxel>(
             iso_pixel(scene, table, data, &ray, &span, i, i > samples.start)
         }
     }
+}
+
+/// The samples that hold a value (not NaN).
+pub(crate) fn valid(values: impl Iterator<Item = f64>) -> impl Iterator<Item = f64> {
+    values.filter(|v| !v.is_nan())
 }
 
 /// The pixel of an isosurface first reached at sample `hit`: the hit refined by bisection

@@ -155,9 +155,13 @@ unsafe fn project<const K: u8>(
         out.evaluated += n as u32;
         let on = _mm256_castsi256_ps(m);
         if minip {
-            least = _mm256_blendv_ps(least, _mm256_min_ps(least, value), on);
+            // min(value, least) keeps `least` where the value is NaN, as f64::min does.
+            least = _mm256_blendv_ps(least, _mm256_min_ps(value, least), on);
         } else {
-            let kept = _mm256_and_ps(value, on);
+            // NaN samples are missing data: left out of the sum and the count.
+            let valid = _mm256_and_ps(on, _mm256_cmp_ps::<_CMP_ORD_Q>(value, value));
+            out.counted += (_mm256_movemask_ps(valid) as u32).count_ones();
+            let kept = _mm256_and_ps(value, valid);
             sum[0] = _mm256_add_pd(sum[0], _mm256_cvtps_pd(_mm256_castps256_ps128(kept)));
             sum[1] = _mm256_add_pd(sum[1], _mm256_cvtps_pd(_mm256_extractf128_ps::<1>(kept)));
         }

@@ -159,9 +159,12 @@ unsafe fn project<const K: u8>(
         let value = trilinear::<K>(g, v, m, off, [fx, fy, fz]);
         out.evaluated += n as u32;
         if minip {
+            // min(value, least) keeps `least` where the value is NaN (missing data).
             least = _mm512_mask_min_ps(least, m, value, least);
         } else {
-            let kept = _mm512_maskz_mov_ps(m, value);
+            let valid = _mm512_mask_cmp_ps_mask::<_CMP_ORD_Q>(m, value, value);
+            out.counted += valid.count_ones();
+            let kept = _mm512_maskz_mov_ps(valid, value);
             sum[0] = _mm512_add_pd(sum[0], _mm512_cvtps_pd(_mm512_castps512_ps256(kept)));
             let high = _mm256_castpd_ps(_mm512_extractf64x4_pd::<1>(_mm512_castps_pd(kept)));
             sum[1] = _mm512_add_pd(sum[1], _mm512_cvtps_pd(high));

@@ -638,7 +638,7 @@ impl<'a> KernelContext<'a> {
                 self.tables.table.projected_pixel(min)
             }
             Mode::Average => {
-                let mean = (raw.evaluated > 0).then(|| raw.sum / raw.evaluated as f64);
+                let mean = (raw.counted > 0).then(|| raw.sum / raw.counted as f64);
                 self.tables.table.projected_pixel(mean)
             }
         };
@@ -657,9 +657,11 @@ pub(crate) struct Raw {
     pub rgb: [f32; 3],
     pub transmittance: f32,
     pub max: f32,
-    /// MinIP: the least value; average: the sum of the values (of `evaluated` samples).
+    /// MinIP: the least value; average: the sum of the `counted` values (the samples
+    /// that are not NaN, which the projections take as missing data).
     pub min: f32,
     pub sum: f64,
+    pub counted: u32,
     pub evaluated: u32,
     pub skipped: u32,
     pub block_skipped: u32,
@@ -674,6 +676,7 @@ impl Default for Raw {
             max: f32::NEG_INFINITY,
             min: f32::INFINITY,
             sum: 0.0,
+            counted: 0,
             evaluated: 0,
             skipped: 0,
             block_skipped: 0,

@@ -53,22 +53,28 @@ fn run<T: Voxel>(
         .iter()
         .flat_map(|r| r.start..r.end.min(span.count as u32));
     out.rgba = match scene.mode {
+        // NaN samples are missing data (as in the reference).
         Mode::MinIp => {
             let mut best: Option<f64> = None;
             for i in samples {
                 out.samples_evaluated += 1;
                 let v = at(span.t(i as usize, dt));
-                best = Some(best.map_or(v, |b| b.min(v)));
+                if !v.is_nan() {
+                    best = Some(best.map_or(v, |b| b.min(v)));
+                }
             }
             table.projected_pixel(best)
         }
         Mode::Average => {
             let (mut sum, mut n) = (0.0, 0u32);
             for i in samples {
-                sum += at(span.t(i as usize, dt));
-                n += 1;
+                out.samples_evaluated += 1;
+                let v = at(span.t(i as usize, dt));
+                if !v.is_nan() {
+                    sum += v;
+                    n += 1;
+                }
             }
-            out.samples_evaluated = n;
             table.projected_pixel((n > 0).then(|| sum / n as f64))
         }
         Mode::Isosurface { value: iso } => {
