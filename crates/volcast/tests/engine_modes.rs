@@ -222,7 +222,7 @@ fn crop_and_clip_match_the_reference_in_every_mode() {
 }
 
 #[test]
-fn projections_take_nan_voxels_as_missing_data_as_the_reference_does() {
+fn nan_voxels_are_missing_data_in_every_mode_as_in_the_reference() {
     // A smooth positive field with a slab of NaN voxels through it. The projections take
     // NaN as missing data (left out of the maximum, the minimum and the mean; a ray with
     // nothing else shows nothing), on every code path as in the reference.
@@ -246,5 +246,18 @@ fn projections_take_nan_voxels_as_missing_data_as_the_reference_does() {
         let mut scene = Scene::new(v.clone(), tf_for(mode, "grayscale"));
         scene.mode = mode;
         check_with("nan slab", &scene, 3, true);
+    }
+    // Compositing leaves them out too, even where the lowest value is visible (a NaN
+    // classified as the table's first entry would show), shaded or not.
+    let tf = volcast::TransferFunction::new(
+        "floor",
+        volcast::transfer::Domain::Relative,
+        vec![[0.0, 1.0, 0.2, 0.2, 0.3], [1.0, 0.2, 0.2, 1.0, 0.6]],
+    )
+    .unwrap();
+    for shading in [false, true] {
+        let mut scene = Scene::new(v.clone(), tf.clone());
+        scene.lighting = shading.then(volcast::Lighting::default);
+        check_with("nan slab dvr", &scene, 3, true);
     }
 }

@@ -265,7 +265,7 @@ fn clip_plane_halves_a_constant_box() {
 }
 
 #[test]
-fn projections_leave_nan_voxels_out() {
+fn nan_voxels_are_left_out_of_every_mode() {
     // f32 columns along y: column (1, ·, k) is 60 in front and 180 behind a NaN middle
     // third; column (3, ·, k) is all NaN. MIP, MinIP and average see only the values.
     let n = 6;
@@ -309,4 +309,19 @@ fn projections_leave_nan_voxels_out() {
     let mean = at(&f, 1);
     assert!((mean - 120.0).abs() < 0.5, "average beside NaN: {mean}");
     assert_eq!(f.get(3, 2), [0.0; 4], "an all-NaN column shows nothing");
+    // Compositing, with a transfer function under which even the lowest value is
+    // visible: the all-NaN column stays empty, the others are finite and opaque.
+    scene.mode = Mode::Dvr;
+    scene.tf = TransferFunction::new(
+        "floor",
+        Domain::Absolute,
+        vec![[0.0, 1.0, 1.0, 1.0, 0.5], [255.0, 1.0, 1.0, 1.0, 1.0]],
+    )
+    .unwrap();
+    let f = render(&scene, &cam);
+    assert_eq!(f.get(3, 2), [0.0; 4], "an all-NaN column shows nothing");
+    for i in [1, 5] {
+        let p = f.get(i, 2);
+        assert!(p.iter().all(|c| c.is_finite()) && p[3] > 0.9, "column {i}: {p:?}");
+    }
 }

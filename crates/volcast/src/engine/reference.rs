@@ -69,6 +69,10 @@ fn pixel<T: Voxel>(
             for i in samples {
                 let p = index_point(&ray, span.t(i, dt), inv);
                 let value = trilinear(data, dims, p);
+                // A NaN voxel is missing data: samples it reaches add nothing.
+                if value.is_nan() {
+                    continue;
+                }
                 let c = table.classify(value);
                 if c[3] <= 0.0 {
                     continue;
@@ -81,8 +85,8 @@ fn pixel<T: Voxel>(
             }
             acc.to_rgba()
         }
-        // The projections take NaN voxels as missing data: a sample they reach is left
-        // out, and a ray with no other sample shows nothing.
+        // The projections too take NaN voxels as missing data: a sample they reach is
+        // left out, and a ray with no other sample shows nothing.
         Mode::Mip => table.projected_pixel(valid(samples.map(value_at)).reduce(f64::max)),
         Mode::MinIp => table.projected_pixel(valid(samples.map(value_at)).reduce(f64::min)),
         Mode::Average => {

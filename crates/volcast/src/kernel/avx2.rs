@@ -802,9 +802,14 @@ unsafe fn run<const K: u8>(
             (LUT_SIZE - 2) as i32,
         );
         let alpha = lookup_alpha(m, ti, tw, chan[3]);
+        // Lanes with a value (NaN is missing data) and some opacity.
+        let live = _mm256_cmp_ps::<_CMP_ORD_Q>(value, value);
         let am = _mm256_and_si256(
             m,
-            _mm256_castps_si256(_mm256_cmp_ps::<_CMP_GT_OQ>(alpha, zero)),
+            _mm256_castps_si256(_mm256_and_ps(
+                live,
+                _mm256_cmp_ps::<_CMP_GT_OQ>(alpha, zero),
+            )),
         );
         if bits(am) == 0 {
             continue;

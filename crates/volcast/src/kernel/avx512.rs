@@ -874,7 +874,9 @@ unsafe fn run<const K: u8>(
             (LUT_SIZE - 2) as i32,
         );
         let alpha = lookup_alpha(m, ti, tw, chan[3]);
-        let am = _mm512_mask_cmp_ps_mask::<_CMP_GT_OQ>(m, alpha, zero);
+        // Lanes with a value (NaN is missing data) and some opacity.
+        let live = _mm512_mask_cmp_ps_mask::<_CMP_ORD_Q>(m, value, value);
+        let am = _mm512_mask_cmp_ps_mask::<_CMP_GT_OQ>(live, alpha, zero);
         if am == 0 {
             continue;
         }

@@ -174,6 +174,10 @@ fn run<T: Native>(
                     best = best.max(value)
                 }
                 Mode::Dvr => {
+                    // NaN (missing data) adds nothing, as in the reference.
+                    if value.is_nan() {
+                        continue;
+                    }
                     let c = classify(sh, value);
                     if c[3] <= 0.0 {
                         continue;
