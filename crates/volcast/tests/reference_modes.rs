@@ -322,6 +322,9 @@ fn nan_voxels_are_left_out_of_every_mode() {
     assert_eq!(f.get(3, 2), [0.0; 4], "an all-NaN column shows nothing");
     for i in [1, 5] {
         let p = f.get(i, 2);
-        assert!(p.iter().all(|c| c.is_finite()) && p[3] > 0.9, "column {i}: {p:?}");
+        assert!(
+            p.iter().all(|c| c.is_finite()) && p[3] > 0.9,
+            "column {i}: {p:?}"
+        );
     }
 }
