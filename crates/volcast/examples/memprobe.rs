@@ -7,6 +7,7 @@
 //! of independent gathers, TSC cycles per gather (the TSC may tick slower than the core).
 //!
 //! usage: cargo run --release -p volcast --example memprobe
+//! (`HUGE=1`: the gathers read a buffer backed by transparent huge pages)
 
 #[cfg(target_arch = "x86_64")]
 mod probe {
@@ -74,13 +75,20 @@ mod probe {
     }
 
     /// Nanoseconds per load of a random pointer chase over `bytes`.
-    fn chase_ns(bytes: usize, rng: &mut Rng) -> f64 {
+    fn chase_ns(bytes: usize, rng: &mut Rng, huge: bool) -> f64 {
         let lines = bytes / 64;
         let mut order: Vec<usize> = (0..lines).collect();
         for i in (1..lines).rev() {
             order.swap(i, rng.next() % (i + 1));
         }
-        let mut next = vec![0usize; lines * 8];
+        let next: &mut [usize] = if huge {
+            let b = huge_buffer(bytes + (2 << 20), 2 << 20);
+            // SAFETY: the buffer is 2 MB-aligned, zeroed (fresh anonymous memory) and
+            // holds at least `bytes` bytes; usize has no invalid bit patterns.
+            unsafe { std::slice::from_raw_parts_mut(b.as_mut_ptr() as *mut usize, lines * 8) }
+        } else {
+            Vec::leak(vec![0usize; lines * 8])
+        };
         for i in 0..lines {
             next[order[i] * 8] = order[(i + 1) % lines] * 8;
         }
@@ -97,10 +105,65 @@ mod probe {
         t.elapsed().as_nanos() as f64 / steps as f64
     }
 
+    /// A buffer of `n` bytes, each its index mod 256. With `huge`, 2 MB-aligned and
+    /// advised `MADV_HUGEPAGE` before it is first touched, so the kernel backs it with
+    /// transparent huge pages where it allows them (THP `madvise` or `always`).
+    fn buffer(n: usize, huge: bool) -> &'static mut [u8] {
+        const HUGE: usize = 2 << 20;
+        let buf: &'static mut [u8] = if huge {
+            huge_buffer(n + HUGE, HUGE)
+        } else {
+            Vec::leak(vec![0u8; n])
+        };
+        let buf = &mut buf[..n];
+        for (i, b) in buf.iter_mut().enumerate() {
+            *b = i as u8;
+        }
+        let granted = std::fs::read_to_string("/proc/self/smaps_rollup")
+            .unwrap_or_default()
+            .lines()
+            .find(|l| l.starts_with("AnonHugePages"))
+            .map(|l| l.split_whitespace().nth(1).unwrap_or("?").to_string())
+            .unwrap_or_else(|| "?".into());
+        println!(
+            "buffer: {} MB, huge pages asked: {huge}, AnonHugePages: {granted} kB",
+            n >> 20
+        );
+        buf
+    }
+
+    #[cfg(target_os = "linux")]
+    fn huge_buffer(len: usize, align: usize) -> &'static mut [u8] {
+        // SAFETY: a fresh private anonymous mapping, never unmapped; the slice starts at
+        // its first `align` boundary and stays inside it (`len` includes one `align`).
+        unsafe {
+            let p = libc::mmap(
+                std::ptr::null_mut(),
+                len,
+                libc::PROT_READ | libc::PROT_WRITE,
+                libc::MAP_PRIVATE | libc::MAP_ANONYMOUS,
+                -1,
+                0,
+            );
+            assert!(p != libc::MAP_FAILED, "mmap of {len} bytes failed");
+            let start = (p as usize).next_multiple_of(align);
+            let usable = len - (start - p as usize);
+            libc::madvise(start as *mut _, usable, libc::MADV_HUGEPAGE);
+            std::slice::from_raw_parts_mut(start as *mut u8, usable)
+        }
+    }
+
+    #[cfg(not(target_os = "linux"))]
+    fn huge_buffer(len: usize, _align: usize) -> &'static mut [u8] {
+        Vec::leak(vec![0u8; len])
+    }
+
     pub fn main() {
         const PAGE: usize = 4096;
         let pages_max = 16384;
-        let buf: Vec<u8> = (0..pages_max * PAGE).map(|i| i as u8).collect();
+        let huge = std::env::var_os("HUGE").is_some();
+        let buf = buffer(pages_max * PAGE, huge);
+        let buf: &[u8] = buf;
         let mut rng = Rng(0x9E37_79B9_7F4A_7C15);
         println!("16-lane gather of random 32-bit words, TSC cycles per gather");
         println!(
@@ -126,7 +189,7 @@ mod probe {
                     (page * PAGE + line * 64 + rng.next() % 60) as i32
                 })
                 .collect();
-            match per_gather(&buf, &idx) {
+            match per_gather(buf, &idx) {
                 Some(c) => println!(
                     "{pages:>8} {lines:>14} {:>9} KB {c:>10.1}",
                     pages * lines.max(1) * 64 / 1024
@@ -141,7 +204,7 @@ mod probe {
         for mb in [1, 4, 8, 16, 64] {
             println!(
                 "{mb:>4} MB {:>8.1} ns per load",
-                chase_ns(mb << 20, &mut rng)
+                chase_ns(mb << 20, &mut rng, huge)
             );
         }
     }
