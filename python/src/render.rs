@@ -4,7 +4,7 @@
 //! CLI picks, step 1 voxel, no shading, DVR, black background, the core's default
 //! `RenderOptions`), so the same view gives the same pixels from Python and the CLI.
 
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, OnceLock};
 
 use pyo3::exceptions::{PyRuntimeError, PyTypeError};
@@ -354,12 +354,21 @@ impl PyRenderer {
         engine: Option<&str>,
         threads: Option<usize>,
         background: Background,
+        progress: Option<&Bound<'_, PyAny>>,
         kwargs: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<PyImage> {
         let options = options_from(&self.base, engine, threads, kwargs)?;
         let background = background.0;
+        if let Some(p) = progress {
+            if !p.is_callable() {
+                return Err(PyTypeError::new_err(format!(
+                    "progress must be a callable taking (done, total), not {}",
+                    p.get_type().name()?
+                )));
+            }
+        }
         let (scene, cam) = prepare(volume, camera, tf, size, mode, step, shading)?;
-        let result = self.render_interruptibly(py, &scene, &cam, &options)?;
+        let result = self.render_interruptibly(py, &scene, &cam, &options, progress)?;
         let (frame, stats) = result.map_err(|m| {
             if m.contains("panicked") {
                 PyRuntimeError::new_err(m)
@@ -379,52 +388,95 @@ impl PyRenderer {
     /// Renders on a thread of its own while this one, between short waits without the
     /// GIL, lets Python handle its signals: Ctrl-C (or a notebook's interrupt) cancels
     /// the render at its next tile and raises `KeyboardInterrupt` here, instead of
-    /// waiting for a frame nobody wants.
+    /// waiting for a frame nobody wants. The same waits pass the tiles finished so far
+    /// to `progress`, on this (the caller's) thread; an exception from it also cancels.
     fn render_interruptibly(
         &self,
         py: Python<'_>,
         scene: &Scene,
         cam: &volcast::Camera,
         options: &RenderOptions,
+        progress: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Result<(volcast::Frame, volcast::Stats), String>> {
         let cancel = Arc::new(AtomicBool::new(false));
+        let tiles = Arc::new(Tiles::default());
         let caller = std::thread::current();
+        let report = progress.is_some();
         std::thread::scope(|s| {
             let worker = s.spawn(|| {
                 let out = match self.inner.lock() {
                     Err(_) => Err("a previous render panicked".to_string()),
                     Ok(mut r) => {
                         r.set_cancel(Some(cancel.clone()));
+                        if report {
+                            let t = tiles.clone();
+                            r.set_progress(Some(Arc::new(move |done, total| {
+                                t.record(done, total)
+                            })));
+                        }
                         let out = r.render(scene, cam, options).map_err(|e| e.to_string());
                         r.set_cancel(None);
+                        r.set_progress(None);
                         out
                     }
                 };
                 caller.unpark();
                 out
             });
-            loop {
+            let mut reported = 0;
+            let failed = loop {
                 py.detach(|| {
                     if !worker.is_finished() {
                         std::thread::park_timeout(SIGNAL_POLL);
                     }
                 });
-                if worker.is_finished() {
+                let finished = worker.is_finished();
+                if let Some(p) = progress {
+                    let (done, total) = tiles.get();
+                    if done > reported {
+                        reported = done;
+                        if let Err(e) = p.call1((done, total)) {
+                            break e;
+                        }
+                    }
+                }
+                if finished {
                     return Ok(worker
                         .join()
                         .unwrap_or_else(|_| Err("the render panicked".to_string())));
                 }
                 if let Err(e) = py.check_signals() {
-                    cancel.store(true, Ordering::Relaxed);
-                    let _ = py.detach(|| worker.join());
-                    return Err(e);
+                    break e;
                 }
-            }
+            };
+            cancel.store(true, Ordering::Relaxed);
+            let _ = py.detach(|| worker.join());
+            Err(failed)
         })
     }
 }
 
-/// How often a render lets Python look at its signals.
+/// The latest progress a render reported: the most tiles done (reports from several
+/// workers can arrive out of order) and the frame's tile count.
+#[derive(Default)]
+struct Tiles {
+    done: AtomicU64,
+    total: AtomicU64,
+}
+
+impl Tiles {
+    fn record(&self, done: u64, total: u64) {
+        self.total.store(total, Ordering::Relaxed);
+        self.done.fetch_max(done, Ordering::Release);
+    }
+
+    fn get(&self) -> (u64, u64) {
+        let done = self.done.load(Ordering::Acquire);
+        (done, self.total.load(Ordering::Relaxed))
+    }
+}
+
+/// How often a render lets Python look at its signals (and passes on its progress).
 const SIGNAL_POLL: std::time::Duration = std::time::Duration::from_millis(50);
 
 #[pymethods]
@@ -444,7 +496,7 @@ impl PyRenderer {
     }
 
     /// Renders `volume`; see `volcast.render` for the arguments.
-    #[pyo3(signature = (volume, camera = None, tf = None, size = (512, 512), mode = "dvr", step = 1.0, shading = Shading(None), engine = None, threads = None, background = Background::BLACK, **options))]
+    #[pyo3(signature = (volume, camera = None, tf = None, size = (512, 512), mode = "dvr", step = 1.0, shading = Shading(None), engine = None, threads = None, background = Background::BLACK, progress = None, **options))]
     #[allow(clippy::too_many_arguments)]
     fn render(
         &self,
@@ -459,6 +511,7 @@ impl PyRenderer {
         engine: Option<&str>,
         threads: Option<usize>,
         background: Background,
+        progress: Option<&Bound<'_, PyAny>>,
         options: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<PyImage> {
         self.render_impl(
@@ -473,6 +526,7 @@ impl PyRenderer {
             engine,
             threads,
             background,
+            progress,
             options,
         )
     }
@@ -490,7 +544,7 @@ impl PyRenderer {
 
 /// Renders one image with a fresh `Renderer`.
 #[pyfunction]
-#[pyo3(signature = (volume, camera = None, tf = None, size = (512, 512), mode = "dvr", step = 1.0, shading = Shading(None), engine = None, threads = None, background = Background::BLACK, **options))]
+#[pyo3(signature = (volume, camera = None, tf = None, size = (512, 512), mode = "dvr", step = 1.0, shading = Shading(None), engine = None, threads = None, background = Background::BLACK, progress = None, **options))]
 #[allow(clippy::too_many_arguments)]
 pub fn render(
     py: Python<'_>,
@@ -504,10 +558,12 @@ pub fn render(
     engine: Option<&str>,
     threads: Option<usize>,
     background: Background,
+    progress: Option<&Bound<'_, PyAny>>,
     options: Option<&Bound<'_, PyDict>>,
 ) -> PyResult<PyImage> {
     let r = PyRenderer::new(None, None, None)?;
     r.render(
-        py, volume, camera, tf, size, mode, step, shading, engine, threads, background, options,
+        py, volume, camera, tf, size, mode, step, shading, engine, threads, background, progress,
+        options,
     )
 }

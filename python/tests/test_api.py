@@ -133,6 +133,48 @@ def test_ctrl_c_cancels_a_render_and_the_renderer_works_after(vol, capsys):
         print(f"\n[measure] Ctrl-C 0.3 s into a long render: the call returned after {took:.2f} s")
 
 
+@pytest.mark.parametrize("engine", ["reference", "conventional", "streaming"])
+def test_progress_reports_tiles_up_to_the_whole_frame(vol, engine):
+    """progress gets (tiles done, tiles in the frame) on the calling thread: never
+    decreasing, ending at (total, total), where a 200 x 120 image in 16 x 16 tiles has
+    13 x 8 = 104 of them; the image is the one rendered without it."""
+    import threading
+
+    calls = []
+    threads = set()
+
+    def progress(done, total):
+        calls.append((done, total))
+        threads.add(threading.get_ident())
+
+    img = volcast.render(vol, size=(200, 120), engine=engine, tile_size=16, progress=progress)
+    assert calls, "progress was never called"
+    assert calls[-1] == (104, 104)
+    assert all(t == 104 for _, t in calls)
+    dones = [d for d, _ in calls]
+    assert dones == sorted(set(dones)), dones
+    assert threads == {threading.get_ident()}
+    plain = volcast.render(vol, size=(200, 120), engine=engine, tile_size=16)
+    np.testing.assert_array_equal(img.to_float(), plain.to_float())
+
+
+def test_an_exception_in_progress_stops_the_render_and_comes_out(vol):
+    class Enough(Exception):
+        pass
+
+    def progress(done, total):
+        raise Enough(f"{done}/{total}")
+
+    r = volcast.Renderer(engine="streaming")
+    with pytest.raises(Enough):
+        r.render(vol, size=(64, 64), progress=progress)
+    after = r.render(vol, size=(24, 24))
+    fresh = volcast.Renderer(engine="streaming").render(vol, size=(24, 24))
+    np.testing.assert_array_equal(after.to_float(), fresh.to_float())
+    with pytest.raises(TypeError, match="progress must be a callable"):
+        r.render(vol, size=(24, 24), progress=5)
+
+
 def test_type_stubs_cover_the_native_module():
     import ast
     from pathlib import Path

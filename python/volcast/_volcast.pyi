@@ -1,7 +1,7 @@
 """Type stubs of the native module volcast._volcast (re-exported by ``volcast``)."""
 
 from os import PathLike
-from typing import Any, Literal, Optional, Sequence, Tuple, Union
+from typing import Any, Callable, Literal, Optional, Sequence, Tuple, Union
 
 import numpy as np
 import numpy.typing as npt
@@ -201,6 +201,7 @@ class Renderer:
         engine: Optional[str] = None,
         threads: Optional[int] = None,
         background: ColorLike = "black",
+        progress: Optional[Callable[[int, int], Any]] = None,
         **options: Any,
     ) -> Image:
         """See ``volcast.render``."""
@@ -218,6 +219,7 @@ def render(
     engine: Optional[str] = None,
     threads: Optional[int] = None,
     background: ColorLike = "black",
+    progress: Optional[Callable[[int, int], Any]] = None,
     **options: Any,
 ) -> Image:
     """Renders one image (the GIL is released meanwhile).
@@ -236,6 +238,11 @@ def render(
     or bricked (bool), brick_size, prefetch, assignment ("static" / "dynamic"),
     pipeline ("split" / "fused"), producers, simd ("auto" / "scalar" / "avx2" /
     "avx512"), emptiness ("opacity", "raw:N" or an int N).
+
+    ``progress``, a callable, is called with (tiles done, tiles in the frame) on the
+    calling thread while the render runs (at most every 50 ms, and once at the end with
+    done == total); an exception it raises cancels the render and comes out of the call.
+    Ctrl-C cancels the render too and raises KeyboardInterrupt.
 
     Raises ValueError for bad values (with the core's message), TypeError for wrong types
     or unknown keywords, OSError for unreadable transfer-function files.

@@ -1,6 +1,6 @@
 //! The one public entry point: [`Renderer::render`].
 
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Weak};
 use std::time::Instant;
 
@@ -75,6 +75,33 @@ pub struct Renderer {
 /// Whether a render asked to stop (checked between tiles).
 pub(crate) fn stopped(stop: Option<&AtomicBool>) -> bool {
     stop.is_some_and(|s| s.load(Ordering::Relaxed))
+}
+
+/// Counts a frame's finished tiles and reports each one: `(tiles done, tiles in the
+/// frame)`. Workers finish tiles concurrently, so two reports can arrive out of order;
+/// the largest `done` seen is the progress.
+pub(crate) struct TileReport<'a> {
+    progress: Option<engine::reference::Progress<'a>>,
+    done: AtomicU64,
+    total: u64,
+}
+
+impl<'a> TileReport<'a> {
+    pub fn new(progress: Option<engine::reference::Progress<'a>>, total: u64) -> TileReport<'a> {
+        TileReport {
+            progress,
+            done: AtomicU64::new(0),
+            total,
+        }
+    }
+
+    /// One more tile is in the frame.
+    pub fn tile_done(&self) {
+        if let Some(p) = self.progress {
+            let n = self.done.fetch_add(1, Ordering::Relaxed) + 1;
+            p(n, self.total);
+        }
+    }
 }
 
 impl Renderer {
@@ -260,15 +287,28 @@ impl Renderer {
             EngineKind::Conventional => {
                 let pool = self.pool(options.threads)?;
                 pool.install(|| {
-                    engine::conventional::render(scene, camera, options, &occ, &kernel, stop)
+                    engine::conventional::render(
+                        scene,
+                        camera,
+                        options,
+                        &occ,
+                        &kernel,
+                        stop,
+                        progress.as_deref().map(|p| p as _),
+                    )
                 })?
             }
-            _ => engine::streaming::render(scene, camera, options, &occ, &kernel, stop)?,
+            _ => engine::streaming::render(
+                scene,
+                camera,
+                options,
+                &occ,
+                &kernel,
+                stop,
+                progress.as_deref().map(|p| p as _),
+            )?,
         };
         stats.setup_ms = setup_ms;
-        if let Some(p) = progress {
-            p(1, 1);
-        }
         Ok((frame, stats))
     }
 }

@@ -528,3 +528,55 @@ fn a_cancel_during_a_render_stops_it_before_the_remaining_tiles() {
     // the others were skipped.
     assert_eq!(calls.load(Ordering::Relaxed), 1);
 }
+
+#[test]
+fn every_engine_reports_each_finished_tile_once() {
+    use std::sync::Mutex;
+    let v = Arc::new(shepp_logan(32));
+    let scene = Scene::new(v.clone(), preset("shepp-logan").unwrap());
+    // 16 × 16 tiles: 8 × 5 of them at 128 × 72 (the last row cut to 8 pixels).
+    let cam = Camera::orbit(&v, &Orbit::default(), 128, 72).unwrap();
+    let cases = [
+        ("reference", opts(EngineKind::Reference)),
+        ("conventional", opts(EngineKind::Conventional)),
+        ("streaming fused", opts(EngineKind::Streaming)),
+        (
+            "streaming split",
+            RenderOptions {
+                pipeline: Pipeline::Split,
+                ..opts(EngineKind::Streaming)
+            },
+        ),
+    ];
+    for (name, o) in cases {
+        for threads in [1, 2] {
+            let seen = Arc::new(Mutex::new(Vec::new()));
+            let s = seen.clone();
+            let mut r = Renderer::new();
+            r.set_progress(Some(Arc::new(move |done, total| {
+                s.lock().unwrap().push((done, total));
+            })));
+            let o = RenderOptions {
+                threads: Some(threads),
+                tile_size: 16,
+                ..o.clone()
+            };
+            let (frame, _) = r.render(&scene, &cam, &o).unwrap();
+            let mut got = seen.lock().unwrap().clone();
+            assert!(
+                got.iter().all(|&(_, t)| t == 40),
+                "{name}, {threads} threads: totals {got:?}"
+            );
+            got.sort_unstable();
+            let dones: Vec<u64> = got.iter().map(|&(d, _)| d).collect();
+            assert_eq!(
+                dones,
+                (1..=40).collect::<Vec<_>>(),
+                "{name}, {threads} threads"
+            );
+            // Reporting changes nothing in the picture.
+            let (plain, _) = Renderer::new().render(&scene, &cam, &o).unwrap();
+            assert_eq!(frame.pixels(), plain.pixels(), "{name}, {threads} threads");
+        }
+    }
+}

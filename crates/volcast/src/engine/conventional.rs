@@ -8,13 +8,14 @@ use std::time::Instant;
 use rayon::prelude::*;
 
 use crate::camera::Camera;
+use crate::engine::reference::Progress;
 use crate::frame::Frame;
 use crate::kernel::KernelContext;
 use crate::octree::Occupancy;
 use crate::options::RenderOptions;
 use crate::producer::Geometry;
 use crate::ray::sample_span;
-use crate::render::stopped;
+use crate::render::{stopped, TileReport};
 use crate::scene::Scene;
 use crate::segments::push_range;
 use crate::stats::Stats;
@@ -29,6 +30,7 @@ pub fn render(
     occ: &Occupancy,
     kernel: &KernelContext,
     stop: Option<&AtomicBool>,
+    progress: Option<Progress>,
 ) -> Result<(Frame, Stats), VolcastError> {
     let start = Instant::now();
     options.validate()?;
@@ -39,6 +41,7 @@ pub fn render(
     )?;
     let geo = Geometry::new(&scene.volume, occ, camera, scene.step());
     let counters = [(); 6].map(|_| AtomicU64::new(0));
+    let report = TileReport::new(progress, tiles.len() as u64);
     let rendered: Vec<Vec<[f32; 4]>> = tiles
         .par_iter()
         .map(|t| {
@@ -76,6 +79,7 @@ pub fn render(
             for (a, v) in counters.iter().zip(c) {
                 a.fetch_add(v, Ordering::Relaxed);
             }
+            report.tile_done();
             px
         })
         .collect();

@@ -2,7 +2,7 @@
 //! correct image. No empty-space skipping, no early termination; every sample on the
 //! fixed grid of [`crate::ray`] is evaluated. Tiles are rendered in parallel.
 
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
 use rayon::prelude::*;
@@ -14,7 +14,7 @@ use crate::frame::Frame;
 use crate::interp::{gradient, trilinear, Voxel};
 use crate::math::Vec3;
 use crate::ray::{clipped_samples, index_point, pixel_model_ray, sample_span, RaySpan};
-use crate::render::stopped;
+use crate::render::{stopped, TileReport};
 use crate::scene::{Mode, Scene};
 use crate::stats::Stats;
 use crate::volume::{Volume, VoxelData};
@@ -174,7 +174,7 @@ pub fn render_or_stop(
     let tiles_x = w.div_ceil(TILE);
     let tiles_y = h.div_ceil(TILE);
     let total = (tiles_x * tiles_y) as u64;
-    let done = AtomicU64::new(0);
+    let report = TileReport::new(progress, total);
     let tiles: Vec<(u32, u32, Vec<[f32; 4]>)> = (0..tiles_x * tiles_y)
         .into_par_iter()
         .map(|t| {
@@ -189,10 +189,7 @@ pub fn render_or_stop(
                     px.push(render_pixel(scene, &table, camera, x, y));
                 }
             }
-            let n = done.fetch_add(1, Ordering::Relaxed) + 1;
-            if let Some(p) = progress {
-                p(n, total);
-            }
+            report.tile_done();
             (x0, y0, px)
         })
         .collect();

@@ -16,11 +16,12 @@ use std::time::{Duration, Instant};
 
 use crate::camera::Camera;
 use crate::engine::plan::{consume, Counters, FramePlan, Scratch};
+use crate::engine::reference::Progress;
 use crate::frame::Frame;
 use crate::kernel::KernelContext;
 use crate::octree::Occupancy;
 use crate::options::{Assignment, Pipeline, RenderOptions};
-use crate::render::stopped;
+use crate::render::{stopped, TileReport};
 use crate::scene::Scene;
 use crate::segments::TileWork;
 use crate::stats::{stddev_percent, Stats};
@@ -54,6 +55,7 @@ pub fn render(
     occ: &Occupancy,
     kernel: &KernelContext,
     stop: Option<&AtomicBool>,
+    progress: Option<Progress>,
 ) -> Result<(Frame, Stats), VolcastError> {
     let start = Instant::now();
     let mut plan = FramePlan::new(scene, camera, options, occ, true)?;
@@ -64,9 +66,14 @@ pub fn render(
     // Workers copy each finished tile into the frame under this lock (a few hundred
     // nanoseconds per tile): no tile keeps a buffer of its own until the frame is done.
     let frame = Mutex::new(Frame::new(camera.width(), camera.height()));
+    let report = TileReport::new(progress, plan.tiles.len() as u64);
+    let done = Done {
+        frame: &frame,
+        report: &report,
+    };
     let (outs, producer_busy) = match options.pipeline {
         Pipeline::Fused => (
-            fused(&plan, kernel, options.assignment, workers, &frame, stop),
+            fused(&plan, kernel, options.assignment, workers, &done, stop),
             Vec::new(),
         ),
         Pipeline::Split => split(
@@ -75,7 +82,7 @@ pub fn render(
             options.assignment,
             options.producers,
             workers,
-            &frame,
+            &done,
             stop,
         ),
     };
@@ -158,12 +165,25 @@ fn blit(frame: &mut Frame, plan: &FramePlan, idx: usize, px: &[[f32; 4]]) {
     }
 }
 
+/// Where a finished tile goes: into the frame, then into the progress report.
+struct Done<'a> {
+    frame: &'a Mutex<Frame>,
+    report: &'a TileReport<'a>,
+}
+
+impl Done<'_> {
+    fn tile(&self, plan: &FramePlan, idx: usize, px: &[[f32; 4]]) {
+        blit(&mut self.frame.lock().expect("frame lock"), plan, idx, px);
+        self.report.tile_done();
+    }
+}
+
 fn fused(
     plan: &FramePlan,
     kernel: &KernelContext,
     assignment: Assignment,
     workers: usize,
-    frame: &Mutex<Frame>,
+    done: &Done,
     stop: Option<&AtomicBool>,
 ) -> Vec<WorkerOut> {
     let queue = TileQueue::new(assignment, plan.tiles.len(), workers);
@@ -177,7 +197,7 @@ fn fused(
             plan.produce(idx, &mut work, &mut scratch);
             let t1 = Instant::now();
             consume(plan, kernel, &work, &mut px, &mut out.counters);
-            blit(&mut frame.lock().expect("frame lock"), plan, idx, &px);
+            done.tile(plan, idx, &px);
             out.consume += t1.elapsed();
             out.produce += t1 - t0;
             out.rays_traversed += work.rays_traversed;
@@ -207,7 +227,7 @@ fn split(
     assignment: Assignment,
     producers: usize,
     consumers: usize,
-    frame: &Mutex<Frame>,
+    done: &Done,
     stop: Option<&AtomicBool>,
 ) -> (Vec<WorkerOut>, Vec<Duration>) {
     let n_tiles = plan.tiles.len();
@@ -263,12 +283,7 @@ fn split(
                         let Ok(work) = got else { break };
                         let t1 = Instant::now();
                         consume(plan, kernel, &work, &mut px, &mut out.counters);
-                        blit(
-                            &mut frame.lock().expect("frame lock"),
-                            plan,
-                            work.index,
-                            &px,
-                        );
+                        done.tile(plan, work.index, &px);
                         out.consume += t1.elapsed();
                         out.rays_traversed += work.rays_traversed;
                         out.frusta += work.frusta;
