@@ -261,3 +261,85 @@ fn nan_voxels_are_missing_data_in_every_mode_as_in_the_reference() {
         check_with("nan slab dvr", &scene, 3, true);
     }
 }
+
+/// The SIMD paths find an isosurface's first crossing in single precision with a margin
+/// and let the double-precision value of the proposed sample decide, so their frames are
+/// the scalar (double-precision) path's to the bit — on every voxel type, smooth fields
+/// (where many samples lie within the margin of the value) as well as sharp ones.
+#[test]
+fn isosurfaces_on_the_simd_paths_equal_the_double_precision_path_exactly() {
+    use volcast::VoxelData;
+    let ml = volcast::phantom::marschner_lobb(40);
+    let sl = volcast::phantom::shepp_logan(40);
+    let values =
+        |v: &Volume| -> Vec<f64> { (0..v.voxel_count()).map(|i| v.data().get(i)).collect() };
+    let (mlv, slv) = (values(&ml), values(&sl));
+    let dims = ml.dims();
+    let vol = |data: VoxelData| Arc::new(Volume::new(dims, data).unwrap());
+    let cases: Vec<(&str, Arc<Volume>, f64)> = vec![
+        ("marschner-lobb f32", Arc::new(ml.clone()), 0.5),
+        (
+            "marschner-lobb u16",
+            vol(VoxelData::U16(
+                mlv.iter().map(|&x| (x * 60000.0) as u16).collect(),
+            )),
+            30000.0,
+        ),
+        (
+            "marschner-lobb i16",
+            vol(VoxelData::I16(
+                mlv.iter()
+                    .map(|&x| (x * 60000.0 - 30000.0) as i16)
+                    .collect(),
+            )),
+            -1000.0,
+        ),
+        ("shepp-logan u8", Arc::new(sl.clone()), 60.0),
+        (
+            "shepp-logan f32",
+            vol(VoxelData::F32(
+                slv.iter().map(|&x| x as f32 * 0.01).collect(),
+            )),
+            0.6,
+        ),
+    ];
+    let mut renderer = Renderer::new();
+    for (name, volume, iso) in cases {
+        let mut scene = Scene::new(
+            volume.clone(),
+            volcast::presets::preset("grayscale").unwrap(),
+        );
+        scene.mode = Mode::Isosurface { value: iso };
+        scene.step_voxels = 0.37;
+        let mut hits = 0;
+        for (v, (az, el)) in [(20.0, 10.0), (135.0, -40.0), (250.0, 65.0)]
+            .into_iter()
+            .enumerate()
+        {
+            let orbit = Orbit {
+                azimuth_deg: az,
+                elevation_deg: el,
+                orthographic: v == 1,
+                ..Orbit::default()
+            };
+            let cam = Camera::orbit(&volume, &orbit, 48, 40).unwrap();
+            let at = |simd| RenderOptions {
+                engine: EngineKind::Streaming,
+                simd,
+                ..RenderOptions::default()
+            };
+            let (want, _) = renderer
+                .render(&scene, &cam, &at(SimdChoice::Scalar))
+                .unwrap();
+            hits += want.pixels().iter().filter(|p| p[3] > 0.0).count();
+            for simd in [SimdChoice::Avx512, SimdChoice::Avx2] {
+                let (got, _) = renderer.render(&scene, &cam, &at(simd)).unwrap();
+                assert!(
+                    got.pixels() == want.pixels(),
+                    "{name} view {v} {simd:?}: differs from the double-precision path"
+                );
+            }
+        }
+        assert!(hits > 500, "{name}: only {hits} pixels reach the surface");
+    }
+}

@@ -92,7 +92,10 @@ pub(crate) unsafe fn render(
             )
         }),
     };
-    if matches!(sh.mode, Mode::MinIp | Mode::Average) {
+    if matches!(
+        sh.mode,
+        Mode::MinIp | Mode::Average | Mode::Isosurface { .. }
+    ) {
         return match kind {
             U8 => project::<U8>(sh, v, &geo, ray, ranges),
             U16 => project::<U16>(sh, v, &geo, ray, ranges),
@@ -108,8 +111,9 @@ pub(crate) unsafe fn render(
     }
 }
 
-/// MinIP and average intensity over every sample of the ranges, eight at a time (as the
-/// AVX-512 path's `project`).
+/// MinIP and average intensity over every sample of the ranges, eight at a time;
+/// isosurfaces: the first sample at or above `iso_floor` (as the AVX-512 path's
+/// `project`).
 #[target_feature(enable = "avx2,fma,popcnt,bmi1")]
 #[inline]
 unsafe fn project<const K: u8>(
@@ -126,12 +130,14 @@ unsafe fn project<const K: u8>(
     let iota = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
     let lanes = _mm256_cvtepi32_ps(iota);
     let minip = sh.mode == Mode::MinIp;
+    let iso = matches!(sh.mode, Mode::Isosurface { .. });
+    let floor = _mm256_set1_ps(sh.iso_floor);
     let mut least = _mm256_set1_ps(f32::INFINITY);
     // Sums in double precision, four lanes each: a long ray adds thousands of values.
     let mut sum = [_mm256_setzero_pd(); 2];
     loop {
-        let (n, base, rel) = match it.run_of(W as u32) {
-            Some(first) => (W, first, lanes),
+        let (n, base, rel, listed) = match it.run_of(W as u32) {
+            Some(first) => (W, first, lanes, false),
             None => {
                 let n = it.fill(&mut idx);
                 if n == 0 {
@@ -141,7 +147,7 @@ unsafe fn project<const K: u8>(
                     _mm256_loadu_si256(idx.as_ptr() as *const _),
                     _mm256_set1_epi32(idx[0] as i32),
                 ));
-                (n, idx[0], rel)
+                (n, idx[0], rel, true)
             }
         };
         let m = _mm256_cmpgt_epi32(_mm256_set1_epi32(n as i32), iota);
@@ -154,7 +160,20 @@ unsafe fn project<const K: u8>(
         let value = trilinear::<K>(g, v, m, off, [fx, fy, fz]);
         out.evaluated += n as u32;
         let on = _mm256_castsi256_ps(m);
-        if minip {
+        if iso {
+            // Ordered: a NaN sample (missing data) never reaches the surface.
+            let reach = _mm256_and_ps(on, _mm256_cmp_ps::<_CMP_GE_OQ>(value, floor));
+            let reach = _mm256_movemask_ps(reach) as u32;
+            if reach != 0 {
+                let lane = reach.trailing_zeros();
+                out.first = Some(if listed {
+                    idx[lane as usize]
+                } else {
+                    base + lane
+                });
+                break;
+            }
+        } else if minip {
             // min(value, least) keeps `least` where the value is NaN, as f64::min does.
             least = _mm256_blendv_ps(least, _mm256_min_ps(value, least), on);
         } else {

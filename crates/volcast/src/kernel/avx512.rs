@@ -95,7 +95,10 @@ pub(crate) unsafe fn render(
             )
         }),
     };
-    if matches!(sh.mode, Mode::MinIp | Mode::Average) {
+    if matches!(
+        sh.mode,
+        Mode::MinIp | Mode::Average | Mode::Isosurface { .. }
+    ) {
         return match kind {
             U8 => project::<U8>(sh, v, &geo, ray, ranges),
             U16 => project::<U16>(sh, v, &geo, ray, ranges),
@@ -112,8 +115,9 @@ pub(crate) unsafe fn render(
 }
 
 /// MinIP and average intensity: the least value, or the sum, of every sample in the
-/// ranges (no block mask, no early end), sixteen at a time. Its own loop, so that the
-/// compositing loop of [`run`] stays as it is.
+/// ranges (no block mask, no early end), sixteen at a time; isosurfaces: the first
+/// sample at or above `iso_floor`. Its own loop, so that the compositing loop of [`run`]
+/// stays as it is.
 #[target_feature(enable = "avx512f,avx2,fma,popcnt,bmi1")]
 #[inline]
 unsafe fn project<const K: u8>(
@@ -131,12 +135,14 @@ unsafe fn project<const K: u8>(
         0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0, 10.0, 11.0, 12.0, 13.0, 14.0, 15.0,
     );
     let minip = sh.mode == Mode::MinIp;
+    let iso = matches!(sh.mode, Mode::Isosurface { .. });
+    let floor = _mm512_set1_ps(sh.iso_floor);
     let mut least = _mm512_set1_ps(f32::INFINITY);
     // Sums in double precision, eight lanes each: a long ray adds thousands of values.
     let mut sum = [_mm512_setzero_pd(); 2];
     loop {
-        let (n, base, rel) = match it.run_of(W as u32) {
-            Some(first) => (W, first, iota),
+        let (n, base, rel, listed) = match it.run_of(W as u32) {
+            Some(first) => (W, first, iota, false),
             None => {
                 let n = it.fill(&mut idx);
                 if n == 0 {
@@ -146,7 +152,7 @@ unsafe fn project<const K: u8>(
                     _mm512_loadu_si512(idx.as_ptr() as *const _),
                     _mm512_set1_epi32(idx[0] as i32),
                 ));
-                (n, idx[0], rel)
+                (n, idx[0], rel, true)
             }
         };
         let m: __mmask16 = if n == W { 0xFFFF } else { (1u16 << n) - 1 };
@@ -158,7 +164,19 @@ unsafe fn project<const K: u8>(
         let off = offset(g, m, [cx, cy, cz]);
         let value = trilinear::<K>(g, v, m, off, [fx, fy, fz]);
         out.evaluated += n as u32;
-        if minip {
+        if iso {
+            // Ordered: a NaN sample (missing data) never reaches the surface.
+            let reach = _mm512_mask_cmp_ps_mask::<_CMP_GE_OQ>(m, value, floor);
+            if reach != 0 {
+                let lane = reach.trailing_zeros();
+                out.first = Some(if listed {
+                    idx[lane as usize]
+                } else {
+                    base + lane
+                });
+                break;
+            }
+        } else if minip {
             // min(value, least) keeps `least` where the value is NaN (missing data).
             least = _mm512_mask_min_ps(least, m, value, least);
         } else {

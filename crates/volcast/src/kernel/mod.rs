@@ -130,6 +130,22 @@ pub(crate) struct Shared {
     pub dt: f64,
     /// Empty 4³ blocks to drop before fetching voxels (DVR and MIP).
     pub blocks: Option<std::sync::Arc<BlockMask>>,
+    /// Isosurfaces: the SIMD paths hand back the first sample whose single-precision
+    /// value reaches this, a bound below the iso value by more than single precision
+    /// can err ([`iso_floor`]); the double-precision value then decides.
+    pub iso_floor: f32,
+}
+
+/// A value below `iso` by more than the single-precision paths can misjudge a sample:
+/// positions err by a few units in the last place of the largest coordinate (a value
+/// changes by at most the volume's range per voxel along each axis), the arithmetic by
+/// a few units in the last place of the values.
+fn iso_floor(volume: &crate::volume::Volume, iso: f64) -> f32 {
+    let (lo, hi) = volume.value_range();
+    let largest = volume.dims().into_iter().max().unwrap_or(1) as f64;
+    let position_err = (largest + 16.0) * 2f64.powi(-21) + 1e-5;
+    let value_err = (lo.abs() + hi.abs() + iso.abs()) * 2f64.powi(-20);
+    (iso - 3.0 * (hi - lo) * position_err - value_err) as f32
 }
 
 /// Per-axis hash tables of a [`LeafFilter`]: the slot of the sample with cell
@@ -459,6 +475,10 @@ impl<'a> KernelContext<'a> {
             inv_spacing: inv,
             dt: scene.step(),
             blocks: None,
+            iso_floor: match scene.mode {
+                Mode::Isosurface { value } => iso_floor(volume, value),
+                _ => f32::NEG_INFINITY,
+            },
         };
         let (mut level, mut simd_name) = simd::choose(options.simd);
         let view_ok = match &layout {
@@ -560,11 +580,13 @@ impl<'a> KernelContext<'a> {
                 .collect();
             &clipped
         };
-        // MinIP and average read every sample of the ranges: the SIMD paths run them
-        // (without the block mask or early termination); isosurfaces, and any mode on
-        // the scalar level, take the double-precision path.
-        let simd_projection = matches!(self.scene.mode, Mode::MinIp | Mode::Average)
-            && self.level != SimdLevel::Scalar;
+        // MinIP and average read every sample of the ranges, isosurfaces up to the first
+        // crossing: the SIMD paths run them (without the block mask or early
+        // termination); on the scalar level they take the double-precision path.
+        let simd_projection = matches!(
+            self.scene.mode,
+            Mode::MinIp | Mode::Average | Mode::Isosurface { .. }
+        ) && self.level != SimdLevel::Scalar;
         if !matches!(self.scene.mode, Mode::Dvr | Mode::Mip) && !simd_projection {
             return modes::render(
                 self.scene,
@@ -610,7 +632,7 @@ impl<'a> KernelContext<'a> {
             ],
             to_eye: [-dir.x as f32, -dir.y as f32, -dir.z as f32],
         };
-        let out = match self.level {
+        let path = |ranges: &[Range<u32>]| match self.level {
             #[cfg(target_arch = "x86_64")]
             // SAFETY: the level was chosen only after the CPU reported these features.
             SimdLevel::Avx512 => unsafe {
@@ -623,7 +645,49 @@ impl<'a> KernelContext<'a> {
             },
             _ => scalar::render(&self.shared, &view, &setup, ranges, filter.as_ref()),
         };
-        self.finish(out)
+        if let Mode::Isosurface { value } = self.scene.mode {
+            return self.isosurface(ray, span, ranges, first_sample, value, path);
+        }
+        self.finish(path(ranges))
+    }
+
+    /// An isosurface on a SIMD path: it proposes the first sample that may reach the
+    /// value (single precision, with a margin), the double-precision value of that
+    /// sample accepts it or the search goes on after it. So the hit, and the pixel, are
+    /// the double-precision path's own.
+    fn isosurface(
+        &self,
+        ray: &Ray,
+        span: &RaySpan,
+        ranges: &[Range<u32>],
+        first_sample: u32,
+        iso: f64,
+        path: impl Fn(&[Range<u32>]) -> Raw,
+    ) -> RayResult {
+        let mut evaluated = 0;
+        let mut after: Option<Vec<Range<u32>>> = None;
+        let hit = loop {
+            let current = after.as_deref().unwrap_or(ranges);
+            let raw = path(current);
+            evaluated += raw.evaluated;
+            let Some(i) = raw.first else { break None };
+            if modes::reaches(self.scene, ray, span, i, iso) {
+                break Some(i);
+            }
+            let rest = current
+                .iter()
+                .filter_map(|r| {
+                    let s = r.start.max(i + 1);
+                    (s < r.end).then_some(s..r.end)
+                })
+                .collect();
+            after = Some(rest);
+        };
+        RayResult {
+            rgba: modes::iso_result(self.scene, &self.tables.table, ray, span, hit, first_sample),
+            samples_evaluated: evaluated,
+            ..RayResult::default()
+        }
     }
 
     fn finish(&self, raw: Raw) -> RayResult {
@@ -662,6 +726,8 @@ pub(crate) struct Raw {
     pub min: f32,
     pub sum: f64,
     pub counted: u32,
+    /// Isosurfaces: the first sample at or above `Shared::iso_floor`.
+    pub first: Option<u32>,
     pub evaluated: u32,
     pub skipped: u32,
     pub block_skipped: u32,
@@ -677,6 +743,7 @@ impl Default for Raw {
             min: f32::INFINITY,
             sum: 0.0,
             counted: 0,
+            first: None,
             evaluated: 0,
             skipped: 0,
             block_skipped: 0,

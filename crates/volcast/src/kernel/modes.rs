@@ -1,7 +1,8 @@
 //! The kernel's double-precision path for the modes beyond DVR and MIP, sample for sample
-//! the reference's arithmetic over the ranges the producer keeps: isosurfaces on every
-//! level (they stop at the first crossing and bisect), MinIP and average on the scalar
-//! level (the AVX-512 and AVX2 paths run those two themselves, five times faster).
+//! the reference's arithmetic over the ranges the producer keeps: MinIP, average and
+//! isosurfaces on the scalar level (the AVX-512 and AVX2 paths run MinIP and average
+//! themselves, and find an isosurface's first crossing, which this module then checks
+//! and bisects in double precision).
 
 use std::ops::Range;
 
@@ -86,16 +87,64 @@ fn run<T: Voxel>(
                     break;
                 }
             }
-            match hit {
-                None => [0.0; 4],
-                // The sample before the hit may have been skipped (its leaf lies below
-                // the value); the bisection evaluates it from its position.
-                Some(i) => iso_pixel(scene, table, data, ray, span, i as usize, i > first_sample),
-            }
+            iso_pixel_of(data, scene, table, ray, span, hit, first_sample)
         }
         Mode::Dvr | Mode::Mip => unreachable_mode(),
     };
     out
+}
+
+/// The pixel of an isosurface first reached at sample `hit` (`None`: never reached).
+fn iso_pixel_of<T: Voxel>(
+    data: &[T],
+    scene: &Scene,
+    table: &ClassificationTable,
+    ray: &Ray,
+    span: &RaySpan,
+    hit: Option<u32>,
+    first_sample: u32,
+) -> [f32; 4] {
+    match hit {
+        None => [0.0; 4],
+        // The sample before the hit may have been skipped (its leaf lies below the
+        // value); the bisection evaluates it from its position.
+        Some(i) => iso_pixel(scene, table, data, ray, span, i as usize, i > first_sample),
+    }
+}
+
+/// [`iso_pixel_of`] for the SIMD paths, which find the hit themselves.
+pub(crate) fn iso_result(
+    scene: &Scene,
+    table: &ClassificationTable,
+    ray: &Ray,
+    span: &RaySpan,
+    hit: Option<u32>,
+    first_sample: u32,
+) -> [f32; 4] {
+    match scene.volume.data() {
+        VoxelData::U8(d) => iso_pixel_of(d, scene, table, ray, span, hit, first_sample),
+        VoxelData::U16(d) => iso_pixel_of(d, scene, table, ray, span, hit, first_sample),
+        VoxelData::I16(d) => iso_pixel_of(d, scene, table, ray, span, hit, first_sample),
+        VoxelData::F32(d) => iso_pixel_of(d, scene, table, ray, span, hit, first_sample),
+    }
+}
+
+/// Whether sample `i` reaches `iso` in double precision, as this path's loop decides.
+pub(crate) fn reaches(scene: &Scene, ray: &Ray, span: &RaySpan, i: u32, iso: f64) -> bool {
+    fn value<T: Voxel>(data: &[T], scene: &Scene, ray: &Ray, span: &RaySpan, i: u32) -> f64 {
+        let volume = &*scene.volume;
+        let spacing = Vec3::from(volume.spacing());
+        let inv = Vec3::new(1.0 / spacing.x, 1.0 / spacing.y, 1.0 / spacing.z);
+        let t = span.t(i as usize, scene.step());
+        trilinear(data, volume.dims(), index_point(ray, t, inv))
+    }
+    let v = match scene.volume.data() {
+        VoxelData::U8(d) => value(d, scene, ray, span, i),
+        VoxelData::U16(d) => value(d, scene, ray, span, i),
+        VoxelData::I16(d) => value(d, scene, ray, span, i),
+        VoxelData::F32(d) => value(d, scene, ray, span, i),
+    };
+    v >= iso
 }
 
 /// DVR and MIP take the SIMD paths; reaching here with them is a dispatch bug, answered
