@@ -38,7 +38,9 @@ fn axis_cell(x: f64, n: usize) -> (usize, usize, f64) {
         return (0, 0, 0.0);
     }
     let x = x.clamp(0.0, (n - 1) as f64);
-    let i = (x.floor() as usize).min(n - 2);
+    // x is in [0, n − 1] (or NaN, which `as` makes 0): truncation is its floor, without
+    // the libm call `floor` is on the baseline x86-64 target.
+    let i = (x as usize).min(n - 2);
     (i, i + 1, x - i as f64)
 }
 

@@ -93,7 +93,8 @@ pub fn cell_of(p: Vec3, dims: [usize; 3]) -> [u32; 3] {
         if n == 1 {
             return 0;
         }
-        (x.clamp(0.0, (n - 1) as f64).floor() as usize).min(n - 2) as u32
+        // Clamped to [0, n − 1]: truncation is the floor.
+        (x.clamp(0.0, (n - 1) as f64) as usize).min(n - 2) as u32
     };
     [axis(p.x, dims[0]), axis(p.y, dims[1]), axis(p.z, dims[2])]
 }
