@@ -171,7 +171,9 @@ impl BakedLut {
 /// Linear interpolation between table entries at a continuous position.
 #[inline]
 pub fn lerp_entries(entries: &[[f64; 4]], x: f64) -> [f64; 4] {
-    let i = (x.floor() as usize).min(entries.len() - 1);
+    // `as usize` saturates below 0, so truncating gives floor's index for every x (NaN
+    // too), without the libm call `floor` is on the baseline x86-64 target.
+    let i = (x as usize).min(entries.len() - 1);
     let j = (i + 1).min(entries.len() - 1);
     let w = x - i as f64;
     let (a, b) = (entries[i], entries[j]);
