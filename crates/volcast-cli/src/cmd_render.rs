@@ -194,7 +194,7 @@ pub fn lazy_progress_bar() -> (volcast::render::ProgressFn, Arc<Mutex<Option<Pro
         if start.elapsed() < Duration::from_millis(400) || done >= total {
             if done >= total {
                 if let Some(b) = bar_slot.lock().expect("bar lock").as_ref() {
-                    b.set_position(done);
+                    b.set_position(done.max(b.position()));
                 }
             }
             return;
@@ -208,7 +208,8 @@ pub fn lazy_progress_bar() -> (volcast::render::ProgressFn, Arc<Mutex<Option<Pro
             );
             b
         });
-        bar.set_position(done);
+        // Workers report concurrently, so a count can arrive after a larger one.
+        bar.set_position(done.max(bar.position()));
     };
     (Arc::new(f), slot)
 }
