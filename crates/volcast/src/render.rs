@@ -109,7 +109,9 @@ impl Renderer {
         Renderer::default()
     }
 
-    /// Reports progress of the following renders.
+    /// Reports progress of the following renders: `(tiles done, tiles in the frame)`
+    /// after each finished tile, from the worker that finished it (every engine), so
+    /// the callback must be cheap and may see counts out of order.
     pub fn set_progress(&mut self, progress: Option<ProgressFn>) {
         self.progress = progress;
     }
