@@ -295,6 +295,18 @@ fn isosurfaces_on_the_simd_paths_equal_the_double_precision_path_exactly() {
             -1000.0,
         ),
         ("shepp-logan u8", Arc::new(sl.clone()), 60.0),
+        // A plateau just below the value, within the single-precision margin: its
+        // samples are proposed and all turned down in double precision; the surface
+        // is the step to 200 beyond it.
+        (
+            "plateau u8",
+            vol(VoxelData::U8(
+                (0..dims[0] * dims[1] * dims[2])
+                    .map(|i| if i % dims[0] < 28 { 100 } else { 200 })
+                    .collect(),
+            )),
+            100.005,
+        ),
         (
             "shepp-logan f32",
             vol(VoxelData::F32(

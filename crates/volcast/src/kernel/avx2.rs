@@ -165,12 +165,9 @@ unsafe fn project<const K: u8>(
             let reach = _mm256_and_ps(on, _mm256_cmp_ps::<_CMP_GE_OQ>(value, floor));
             let reach = _mm256_movemask_ps(reach) as u32;
             if reach != 0 {
-                let lane = reach.trailing_zeros();
-                out.first = Some(if listed {
-                    idx[lane as usize]
-                } else {
-                    base + lane
-                });
+                let at = |l: usize| if listed { idx[l] } else { base + l as u32 };
+                out.first = Some(at(reach.trailing_zeros() as usize));
+                out.batch_end = at(n - 1) + 1;
                 break;
             }
         } else if minip {

@@ -168,12 +168,9 @@ unsafe fn project<const K: u8>(
             // Ordered: a NaN sample (missing data) never reaches the surface.
             let reach = _mm512_mask_cmp_ps_mask::<_CMP_GE_OQ>(m, value, floor);
             if reach != 0 {
-                let lane = reach.trailing_zeros();
-                out.first = Some(if listed {
-                    idx[lane as usize]
-                } else {
-                    base + lane
-                });
+                let at = |l: usize| if listed { idx[l] } else { base + l as u32 };
+                out.first = Some(at(reach.trailing_zeros() as usize));
+                out.batch_end = at(n - 1) + 1;
                 break;
             }
         } else if minip {

@@ -651,10 +651,12 @@ impl<'a> KernelContext<'a> {
         self.finish(path(ranges))
     }
 
-    /// An isosurface on a SIMD path: it proposes the first sample that may reach the
-    /// value (single precision, with a margin), the double-precision value of that
-    /// sample accepts it or the search goes on after it. So the hit, and the pixel, are
-    /// the double-precision path's own.
+    /// An isosurface on a SIMD path: it proposes the first sample of a batch that may
+    /// reach the value (single precision, with a margin); from there to the batch's end
+    /// the double-precision values decide, in order, and without a hit the search goes
+    /// on after the batch. So the hit, and the pixel, are the double-precision path's
+    /// own, and samples lingering within the margin cost at most one double-precision
+    /// value each.
     fn isosurface(
         &self,
         ray: &Ray,
@@ -671,13 +673,18 @@ impl<'a> KernelContext<'a> {
             let raw = path(current);
             evaluated += raw.evaluated;
             let Some(i) = raw.first else { break None };
-            if modes::reaches(self.scene, ray, span, i, iso) {
-                break Some(i);
+            let end = raw.batch_end;
+            let confirmed = current
+                .iter()
+                .flat_map(|r| r.start.max(i)..r.end.min(end))
+                .find(|&s| modes::reaches(self.scene, ray, span, s, iso));
+            if confirmed.is_some() {
+                break confirmed;
             }
             let rest = current
                 .iter()
                 .filter_map(|r| {
-                    let s = r.start.max(i + 1);
+                    let s = r.start.max(end);
                     (s < r.end).then_some(s..r.end)
                 })
                 .collect();
@@ -726,8 +733,10 @@ pub(crate) struct Raw {
     pub min: f32,
     pub sum: f64,
     pub counted: u32,
-    /// Isosurfaces: the first sample at or above `Shared::iso_floor`.
+    /// Isosurfaces: the first sample at or above `Shared::iso_floor`, and the sample
+    /// after the last one of its batch.
     pub first: Option<u32>,
+    pub batch_end: u32,
     pub evaluated: u32,
     pub skipped: u32,
     pub block_skipped: u32,
@@ -744,6 +753,7 @@ impl Default for Raw {
             sum: 0.0,
             counted: 0,
             first: None,
+            batch_end: 0,
             evaluated: 0,
             skipped: 0,
             block_skipped: 0,
