@@ -158,6 +158,40 @@ def test_progress_reports_tiles_up_to_the_whole_frame(vol, engine):
     np.testing.assert_array_equal(img.to_float(), plain.to_float())
 
 
+def test_progress_bar_text_ends_full(vol):
+    import io
+
+    out = io.StringIO()
+    volcast.render(vol, size=(200, 120), tile_size=16, progress=volcast.progress_bar(stream=out))
+    text = out.getvalue()
+    assert text.endswith("\rrendering [" + "#" * 30 + "] 104/104 tiles\n"), text[-80:]
+    assert text.count("\n") == 1
+
+
+def test_progress_bar_drives_tqdm_to_the_whole_frame(vol, monkeypatch):
+    """With tqdm installed (CI installs it), progress_bar() is a tqdm bar that ends at
+    total and is closed; recorded through a tqdm subclass."""
+    tqdm_auto = pytest.importorskip("tqdm.auto")
+    bars = []
+
+    class Recording(tqdm_auto.tqdm):
+        def __init__(self, *a, **k):
+            import io
+
+            super().__init__(*a, file=io.StringIO(), **k)
+            self.closed_at = None
+            bars.append(self)
+
+        def close(self):
+            self.closed_at = self.n
+            super().close()
+
+    monkeypatch.setattr(tqdm_auto, "tqdm", Recording)
+    volcast.render(vol, size=(200, 120), tile_size=16, progress=volcast.progress_bar())
+    assert len(bars) == 1
+    assert bars[0].total == 104 and bars[0].closed_at == 104
+
+
 def test_an_exception_in_progress_stops_the_render_and_comes_out(vol):
     class Enough(Exception):
         pass

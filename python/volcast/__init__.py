@@ -51,9 +51,46 @@ def from_nibabel(image) -> Volume:
     )
 
 
+def progress_bar(desc: str = "rendering", *, stream=None):
+    """A ``progress=`` callable for ``render``: a tqdm bar (``tqdm.auto``, a widget in
+    notebooks) when tqdm is installed, else a one-line text bar on stderr; with
+    ``stream``, always the text bar, written there. One bar per render::
+
+        img = volcast.render(vol, size=(2048, 2048), progress=volcast.progress_bar())
+    """
+    if stream is None:
+        try:
+            from tqdm.auto import tqdm
+        except ImportError:
+            import sys
+
+            stream = sys.stderr
+        else:
+            bar = tqdm(desc=desc, unit="tile")
+
+            def report(done, total):
+                bar.total = total
+                bar.update(done - bar.n)
+                if done >= total:
+                    bar.close()
+
+            return report
+
+    def text(done, total):
+        width = 30
+        filled = width * done // max(total, 1)
+        end = "\n" if done >= total else ""
+        bar = "#" * filled + "." * (width - filled)
+        stream.write(f"\r{desc} [{bar}] {done}/{total} tiles{end}")
+        stream.flush()
+
+    return text
+
+
 __all__ = [
     "DEFAULT_ENGINE",
     "from_nibabel",
+    "progress_bar",
     "Camera",
     "Image",
     "Renderer",
