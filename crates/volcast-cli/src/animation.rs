@@ -18,10 +18,7 @@ pub fn write_apng(
         Some(p) if !p.as_os_str().is_empty() => p,
         _ => Path::new("."),
     };
-    let tmp = tempfile::Builder::new()
-        .prefix(".volcast-")
-        .suffix(".apng.tmp")
-        .tempfile_in(dir)
+    let tmp = volcast_io::png_out::output_tempfile(dir, ".apng.tmp")
         .with_context(|| format!("{}: cannot create a file beside it", path.display()))?;
     {
         let mut w = BufWriter::new(tmp.as_file());

@@ -20,11 +20,7 @@ pub fn write_rgba8(path: &Path, width: u32, height: u32, rgba: &[u8]) -> Result<
         Some(p) if !p.as_os_str().is_empty() => p,
         _ => Path::new("."),
     };
-    let tmp = tempfile::Builder::new()
-        .prefix(".volcast-")
-        .suffix(".png.tmp")
-        .tempfile_in(dir)
-        .map_err(|e| IoError::os(path, e))?;
+    let tmp = output_tempfile(dir, ".png.tmp").map_err(|e| IoError::os(path, e))?;
     {
         let mut w = BufWriter::new(tmp.as_file());
         let mut enc = png::Encoder::new(&mut w, width, height);
@@ -44,6 +40,20 @@ pub fn write_rgba8(path: &Path, width: u32, height: u32, rgba: &[u8]) -> Result<
     }
     tmp.persist(path).map_err(|e| IoError::os(path, e.error))?;
     Ok(())
+}
+
+/// A temporary file in `dir` that becomes an output by renaming. It is created with the
+/// permissions any new file gets (`0o666` less the umask), not the owner-only ones of a
+/// temporary, so the renamed image is as readable as one written directly.
+pub fn output_tempfile(dir: &Path, suffix: &str) -> std::io::Result<tempfile::NamedTempFile> {
+    let mut b = tempfile::Builder::new();
+    b.prefix(".volcast-").suffix(suffix);
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        b.permissions(std::fs::Permissions::from_mode(0o666));
+    }
+    b.tempfile_in(dir)
 }
 
 /// Reads a PNG as 8-bit RGBA: (width, height, pixels).
@@ -106,6 +116,20 @@ mod tests {
         assert_eq!(px, vec![0, 0, 0, 255, 128, 64, 0, 255]);
         let names: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
         assert_eq!(names.len(), 1);
+    }
+
+    #[cfg(unix)]
+    #[test]
+    fn the_image_gets_the_permissions_of_any_new_file() {
+        use std::os::unix::fs::PermissionsExt;
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("f.png");
+        write_png(&p, &Frame::new(1, 1), None).unwrap();
+        // A file created the ordinary way gets 0o666 less the umask.
+        let plain = dir.path().join("plain");
+        std::fs::File::create(&plain).unwrap();
+        let mode = |p: &Path| std::fs::metadata(p).unwrap().permissions().mode() & 0o777;
+        assert_eq!(mode(&p), mode(&plain));
     }
 
     #[test]
