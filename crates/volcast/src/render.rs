@@ -259,17 +259,12 @@ impl Renderer {
         if stopped(stop) {
             return Err(VolcastError::Cancelled);
         }
-        let progress = self.progress.clone();
+        let callback = self.progress.clone();
+        let progress: Option<engine::reference::Progress> = callback.as_deref().map(|p| p as _);
         if options.engine == EngineKind::Reference {
             let pool = self.pool(options.threads)?;
-            return pool.install(|| {
-                engine::reference::render_or_stop(
-                    scene,
-                    camera,
-                    progress.as_deref().map(|p| p as _),
-                    stop,
-                )
-            });
+            return pool
+                .install(|| engine::reference::render_or_stop(scene, camera, progress, stop));
         }
         let setup = Instant::now();
         let occ = self.occupancy(scene, options)?;
@@ -290,25 +285,11 @@ impl Renderer {
                 let pool = self.pool(options.threads)?;
                 pool.install(|| {
                     engine::conventional::render(
-                        scene,
-                        camera,
-                        options,
-                        &occ,
-                        &kernel,
-                        stop,
-                        progress.as_deref().map(|p| p as _),
+                        scene, camera, options, &occ, &kernel, stop, progress,
                     )
                 })?
             }
-            _ => engine::streaming::render(
-                scene,
-                camera,
-                options,
-                &occ,
-                &kernel,
-                stop,
-                progress.as_deref().map(|p| p as _),
-            )?,
+            _ => engine::streaming::render(scene, camera, options, &occ, &kernel, stop, progress)?,
         };
         stats.setup_ms = setup_ms;
         Ok((frame, stats))
