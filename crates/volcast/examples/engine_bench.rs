@@ -4,7 +4,10 @@
 //!
 //! `cargo run --release -p volcast --example engine_bench -- [views] [threads] [configs]`
 //! where configs is a comma list of names from `configs()` (default: all). `SETTING=b`
-//! renders the peers' setting (b) instead: 512², step 0.5, shaded.
+//! renders the peers' setting (b) instead: 512², step 0.5, shaded. `SHRINK=f` keeps every
+//! f-th voxel (a volume that fits the caches); `RAY_CYCLES=FILE`, in a build with
+//! `--features volcast/ray-cycles`, writes every kernel call's cycles for
+//! bench/ray-cycles.py.
 
 #[path = "common/seeded_view.rs"]
 mod seeded_view;
@@ -24,6 +27,27 @@ fn load(name: &str, dims: [usize; 3]) -> Option<Volume> {
         std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/paper");
     let bytes = std::fs::read(dir.join(name)).ok()?;
     Volume::new(dims, VoxelData::U8(bytes.into())).ok()
+}
+
+/// Every `f`-th voxel of a u8 volume along each axis: the same classes of material in a
+/// volume that fits the caches (`SHRINK=f`), to see what the kernel costs when memory
+/// is not what limits it.
+fn shrink(v: &Volume, f: usize) -> Volume {
+    let VoxelData::U8(d) = v.data() else {
+        panic!("u8")
+    };
+    let dims = v.dims();
+    let n = dims.map(|x| (x / f).max(2));
+    let mut out = Vec::with_capacity(n[0] * n[1] * n[2]);
+    for k in 0..n[2] {
+        for j in 0..n[1] {
+            for i in 0..n[0] {
+                let at = |x: usize, a: usize| (x * f).min(dims[a] - 1);
+                out.push(d[at(i, 0) + dims[0] * (at(j, 1) + dims[1] * at(k, 2))]);
+            }
+        }
+    }
+    Volume::new(n, VoxelData::U8(out.into())).unwrap()
 }
 
 /// Trilinear upsampling of a u8 volume to `n³` (the paper enlarges fuel to 256³).
@@ -443,6 +467,9 @@ fn main() {
         if tf == "fuel" {
             v = enlarge(&v, 256);
         }
+        if let Some(f) = std::env::var("SHRINK").ok().and_then(|f| f.parse().ok()) {
+            v = shrink(&v, f);
+        }
         sets.push((tf, Arc::new(v)));
     }
     if let Ok(pair) = std::env::var("AB") {
@@ -530,6 +557,15 @@ fn main() {
         let mean = meds.iter().sum::<f64>() / meds.len().max(1) as f64;
         println!("{mean:>12.1}");
         rows.push((name, mean));
+    }
+    // With `--features volcast/ray-cycles`: every kernel call of the run, for
+    // bench/ray-cycles.py.
+    if let Ok(path) = std::env::var("RAY_CYCLES") {
+        let rows: String = volcast::engine::ray_cycles::take()
+            .iter()
+            .map(|r| format!("{} {} {} {}\n", r[0], r[1], r[2], r[3]))
+            .collect();
+        std::fs::write(&path, rows).unwrap();
     }
 }
 

@@ -6,5 +6,6 @@ pub mod bins;
 pub mod conventional;
 pub mod coverage;
 pub mod plan;
+pub mod ray_cycles;
 pub mod reference;
 pub mod streaming;

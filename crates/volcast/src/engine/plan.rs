@@ -446,7 +446,14 @@ pub fn consume(
             continue;
         };
         let filter = plan.filter(work, r);
+        let t0 = super::ray_cycles::start();
         let res = kernel.render_ray(&r.ray, &span, work.ranges_of(r), filter.as_ref());
+        super::ray_cycles::record(
+            t0,
+            res.samples_evaluated,
+            res.samples_skipped_by_blocks,
+            r.len,
+        );
         c.samples_evaluated += res.samples_evaluated as u64;
         c.samples_skipped += res.samples_skipped as u64;
         c.samples_skipped_by_blocks += res.samples_skipped_by_blocks as u64;
