@@ -266,11 +266,25 @@ fn check_lengths(b: &[u8]) -> Result<(), String> {
     if !b.starts_with(b"DICM") {
         return Err("no DICM marker".into());
     }
-    let mut pos = 4usize;
-    // File meta group: explicit VR little endian.
+    // File meta group, explicit VR little endian, walked as the parser walks it: its group
+    // length comes first, and elements are read, whatever their group, until that many
+    // bytes have gone by (so the data set starts where the parser will start it).
+    let (tag, len, hdr) = header(b, 4, true, false)?;
+    if tag != (0x0002, 0x0000) || len != 4 {
+        return Err("the file meta group does not start with its group length (0002,0000)".into());
+    }
+    let mut pos = checked_end(4 + hdr, len, b.len(), tag)?;
+    let group_length = rd32(b, pos - 4, false);
     let mut ts = String::new();
-    while pos + 8 <= b.len() && rd16(b, pos, false) == 0x0002 {
+    let mut read = 0u32;
+    while read < group_length {
         let (tag, len, hdr) = header(b, pos, true, false)?;
+        if len == u32::MAX {
+            return Err(format!(
+                "file meta element ({:04X},{:04X}) has an undefined length",
+                tag.0, tag.1
+            ));
+        }
         let start = pos + hdr;
         let end = checked_end(start, len, b.len(), tag)?;
         if tag == (0x0002, 0x0010) {
@@ -278,6 +292,7 @@ fn check_lengths(b: &[u8]) -> Result<(), String> {
                 .trim_end_matches(['\0', ' '])
                 .to_string();
         }
+        read = read.saturating_add(hdr as u32).saturating_add(len);
         pos = end;
     }
     let (explicit, be) = match ts.as_str() {

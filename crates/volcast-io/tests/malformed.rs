@@ -106,3 +106,18 @@ fn fuzz_found_dicom_element_length_is_checked_before_parsing() {
         .to_string();
     assert!(e.contains("declares") && e.contains("remain"), "{e}");
 }
+
+#[test]
+fn fuzz_found_dicom_meta_group_is_walked_as_the_parser_walks_it() {
+    // Found by the `dicom` fuzz target: the file meta group's length (210 bytes) ran past
+    // its last element, so the parser read three data-set elements as meta elements and
+    // began the data set inside a value, at a header declaring 3.2 GB; the length check
+    // had begun it at the first element outside group 0002. The check now ends the meta
+    // group where the parser does.
+    let f = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../tests/malformed/fuzz-dicom-meta-group-length.dcm");
+    let e = load(f.to_str().unwrap(), &LoadOptions::default())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("(BEBE,BEBE) declares 3200171710 bytes"), "{e}");
+}
