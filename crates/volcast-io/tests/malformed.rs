@@ -1,21 +1,15 @@
 //! Every file in `tests/malformed/` (tiny damaged files, and inputs the fuzzers found) must
 //! give a clear error that names the file, never a panic or a huge allocation.
 
+mod malformed_support;
+
 use std::path::Path;
 
 use volcast_io::{load, LoadOptions};
 
 #[test]
 fn every_malformed_file_is_a_clear_error() {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/malformed");
-    let mut files: Vec<_> = std::fs::read_dir(&dir)
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.is_file() && p.extension().is_some_and(|e| e != "md"))
-        .collect();
-    files.sort();
-    assert!(files.len() >= 20, "only {} malformed files", files.len());
-    for f in files {
+    for f in malformed_support::files() {
         let name = f.file_name().unwrap().to_str().unwrap().to_string();
         match load(f.to_str().unwrap(), &LoadOptions::default()) {
             Ok(l) => panic!("{name} loaded as {:?} ({})", l.volume.dims(), l.format),

@@ -2,8 +2,9 @@
 //! header must be caught before anything is sized by it. A counting allocator records the
 //! largest single request while each file loads (this test binary only).
 
+mod malformed_support;
+
 use std::alloc::{GlobalAlloc, Layout, System};
-use std::path::Path;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 use volcast_io::{load, LoadOptions};
@@ -40,15 +41,7 @@ const LIMIT: usize = 64 << 20;
 
 #[test]
 fn no_malformed_file_asks_for_a_huge_allocation() {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/malformed");
-    let mut files: Vec<_> = std::fs::read_dir(&dir)
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.is_file() && p.extension().is_some_and(|e| e != "md"))
-        .collect();
-    files.sort();
-    assert!(files.len() >= 20, "only {} malformed files", files.len());
-    for f in files {
+    for f in malformed_support::files() {
         LARGEST.store(0, Ordering::Relaxed);
         let result = load(f.to_str().unwrap(), &LoadOptions::default());
         let largest = LARGEST.load(Ordering::Relaxed);
