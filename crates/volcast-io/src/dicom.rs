@@ -278,7 +278,16 @@ fn check_lengths(b: &[u8]) -> Result<(), String> {
     let mut ts = String::new();
     let mut read = 0u32;
     while read < group_length {
-        let (tag, len, hdr) = header(b, pos, true, false)?;
+        let (tag, len, hdr) = if pos + 8 <= b.len() && rd16(b, pos, false) == 0xFFFE {
+            // The parser reads an item tag here as anywhere: no VR, a 4-byte length.
+            (
+                (0xFFFE, rd16(b, pos + 2, false)),
+                rd32(b, pos + 4, false),
+                8,
+            )
+        } else {
+            header(b, pos, true, false)?
+        };
         if len == u32::MAX {
             return Err(format!(
                 "file meta element ({:04X},{:04X}) has an undefined length",

@@ -115,3 +115,17 @@ fn fuzz_found_dicom_meta_group_is_walked_as_the_parser_walks_it() {
         .to_string();
     assert!(e.contains("(BEBE,BEBE) declares 3200171710 bytes"), "{e}");
 }
+
+#[test]
+fn fuzz_found_dicom_item_tag_in_the_meta_group_has_no_vr() {
+    // Found by the `dicom` fuzz target: a (FFFE,xxxx) tag inside an overlong file meta
+    // group, which the parser reads without a VR (tag and 4-byte length) while the length
+    // check read it with one, so the two walks parted and the parser met a header
+    // declaring 2.2 GB that the check never saw.
+    let f = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../tests/malformed/fuzz-dicom-meta-item-tag.dcm");
+    let e = load(f.to_str().unwrap(), &LoadOptions::default())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("declares 2248146944 bytes"), "{e}");
+}
