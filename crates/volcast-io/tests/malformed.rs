@@ -3,8 +3,6 @@
 
 mod malformed_support;
 
-use std::path::Path;
-
 use volcast_io::{load, LoadOptions};
 
 #[test]
@@ -31,11 +29,7 @@ fn every_malformed_file_is_a_clear_error() {
 
 #[test]
 fn specific_problems_are_named() {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/malformed");
-    let err = |f: &str| match load(dir.join(f).to_str().unwrap(), &LoadOptions::default()) {
-        Ok(l) => panic!("{f} loaded as {:?}", l.volume.dims()),
-        Err(e) => e.to_string(),
-    };
+    let err = malformed_support::error_of;
     assert!(err("truncated.nrrd").contains("truncated"));
     assert!(err("huge-dims.nrrd").contains("2^36"));
     assert!(err("negative-dim.nrrd").contains("must be positive"));
@@ -81,11 +75,7 @@ fn fuzz_found_zip_compressed_size_is_checked_against_the_archive() {
     // Found by the `zip` fuzz target: a member claiming ~4 GB of compressed data (so its
     // 1 GB uncompressed size passed the deflate-ratio check) in a 296-byte archive made
     // the reader reserve 1 GB. Compressed sizes are now checked against the archive.
-    let f = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../tests/malformed/fuzz-zip-huge-compressed-size.zip");
-    let e = load(f.to_str().unwrap(), &LoadOptions::default())
-        .unwrap_err()
-        .to_string();
+    let e = malformed_support::error_of("fuzz-zip-huge-compressed-size.zip");
     assert!(e.contains("the archive is only 296 bytes"), "{e}");
 }
 
@@ -93,11 +83,7 @@ fn fuzz_found_zip_compressed_size_is_checked_against_the_archive() {
 fn fuzz_found_dicom_element_length_is_checked_before_parsing() {
     // Found by the `dicom` fuzz target: an element declaring ~3 GB made the DICOM parser
     // allocate that much up front. Lengths are now checked against the bytes left.
-    let f = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../tests/malformed/fuzz-dicom-huge-element.dcm");
-    let e = load(f.to_str().unwrap(), &LoadOptions::default())
-        .unwrap_err()
-        .to_string();
+    let e = malformed_support::error_of("fuzz-dicom-huge-element.dcm");
     assert!(e.contains("declares") && e.contains("remain"), "{e}");
 }
 
@@ -108,11 +94,7 @@ fn fuzz_found_dicom_meta_group_is_walked_as_the_parser_walks_it() {
     // began the data set inside a value, at a header declaring 3.2 GB; the length check
     // had begun it at the first element outside group 0002. The check now ends the meta
     // group where the parser does.
-    let f = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../tests/malformed/fuzz-dicom-meta-group-length.dcm");
-    let e = load(f.to_str().unwrap(), &LoadOptions::default())
-        .unwrap_err()
-        .to_string();
+    let e = malformed_support::error_of("fuzz-dicom-meta-group-length.dcm");
     assert!(e.contains("(BEBE,BEBE) declares 3200171710 bytes"), "{e}");
 }
 
@@ -122,10 +104,6 @@ fn fuzz_found_dicom_item_tag_in_the_meta_group_has_no_vr() {
     // group, which the parser reads without a VR (tag and 4-byte length) while the length
     // check read it with one, so the two walks parted and the parser met a header
     // declaring 2.2 GB that the check never saw.
-    let f = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../tests/malformed/fuzz-dicom-meta-item-tag.dcm");
-    let e = load(f.to_str().unwrap(), &LoadOptions::default())
-        .unwrap_err()
-        .to_string();
+    let e = malformed_support::error_of("fuzz-dicom-meta-item-tag.dcm");
     assert!(e.contains("declares 2248146944 bytes"), "{e}");
 }

@@ -2,6 +2,8 @@
 
 use std::path::{Path, PathBuf};
 
+use volcast_io::{load, LoadOptions};
+
 /// The folder of malformed files.
 pub fn dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/malformed")
@@ -17,4 +19,13 @@ pub fn files() -> Vec<PathBuf> {
     files.sort();
     assert!(files.len() >= 20, "only {} malformed files", files.len());
     files
+}
+
+/// The error loading malformed file `name` gives (it must not load).
+#[allow(dead_code)] // not every test binary that shares this module asks for errors
+pub fn error_of(name: &str) -> String {
+    match load(dir().join(name).to_str().unwrap(), &LoadOptions::default()) {
+        Ok(l) => panic!("{name} loaded as {:?}", l.volume.dims()),
+        Err(e) => e.to_string(),
+    }
 }
