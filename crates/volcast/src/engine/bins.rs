@@ -50,16 +50,28 @@ pub type Straddler = (Footprint, [Vec3; 2]);
 
 /// The frame's footprints filed by tile.
 pub struct Bins {
-    /// Tile `i`'s footprints are `items[start[i]..start[i + 1]]`: copies, so that a tile
-    /// reads its own contiguously.
-    start: Vec<u32>,
-    items: Vec<Footprint>,
+    /// The tiles in chunks of this many (consecutive in the tile order), each filed on
+    /// its own so that several producers can file a frame at once.
+    chunk_tiles: usize,
+    chunks: Vec<OnceLock<Chunk>>,
     /// Leaves reaching the eye's plane, with their model-space boxes: candidates of
     /// every tile, tested against each subtile's frustum.
     pub straddling: Vec<Straddler>,
     /// Orthographic: the rays' common direction (a depth minus `origin · dir` is `t`).
     pub ortho_dir: Option<Vec3>,
 }
+
+/// The footprints of a run of tiles.
+struct Chunk {
+    /// The chunk's `j`-th tile's footprints are `items[start[j]..start[j + 1]]`: copies,
+    /// so that a tile reads its own contiguously.
+    start: Vec<u32>,
+    items: Vec<Footprint>,
+}
+
+/// Tiles per chunk: small enough that producers share the filing evenly, large enough
+/// that each chunk's pass over the frame's footprints stays a small part of its work.
+const CHUNK_TILES: usize = 64;
 
 /// One slab of leaves' footprints.
 struct Slab {
@@ -70,7 +82,7 @@ struct Slab {
 
 /// Builds a frame's [`Bins`] with the help of every producer that asks for them before
 /// they are ready: each projects slabs of leaves (taken from a shared counter) until none
-/// are left, then one of them files the footprints by tile while the others wait.
+/// are left, then files chunks of tiles (from a second counter) until none are left.
 /// Splitting this way costs nothing when one thread asks (a thread pool, woken per frame,
 /// measured no faster than one thread here).
 #[derive(Default)]
@@ -78,7 +90,24 @@ pub struct BinsBuilder {
     next: AtomicUsize,
     done: AtomicUsize,
     slabs: Mutex<Vec<Slab>>,
+    /// What filing needs, set by the first producer to see every slab projected.
+    filing: OnceLock<Filing>,
+    next_chunk: AtomicUsize,
+    chunks_done: AtomicUsize,
     bins: OnceLock<Bins>,
+}
+
+/// The projected footprints in slab order and where each tile of the grid sits in the
+/// tile order.
+struct Filing {
+    leaves: Vec<Footprint>,
+    /// Tile (tx, ty) of the grid → its index in the tile order.
+    index: Vec<u32>,
+    nx: usize,
+    /// Per chunk: the grid rectangle `[tx0, ty0, tx1, ty1]` (inclusive) of its tiles.
+    rects: Vec<[u32; 4]>,
+    side: u32,
+    tiles: usize,
 }
 
 impl BinsBuilder {
@@ -86,7 +115,9 @@ impl BinsBuilder {
     /// image), built on first use.
     pub fn get(&self, g: &Geometry, tiles: &[Tile], side: u32) -> &Bins {
         if let Some(b) = self.bins.get() {
-            return b;
+            if self.chunks_done.load(Ordering::Acquire) == b.chunks.len() {
+                return b;
+            }
         }
         let n = g.occ.leaves[2];
         let view = View::new(g);
@@ -101,16 +132,118 @@ impl BinsBuilder {
             let slab = view.slab(g, z);
             self.slabs.lock().expect("no panic while held").push(slab);
         }
-        self.bins.get_or_init(|| {
-            // The slabs other producers took are being projected: wait for them.
-            while self.done.load(Ordering::Acquire) < n {
-                std::thread::yield_now();
-            }
+        // The slabs other producers took are being projected: wait for them.
+        while self.done.load(Ordering::Acquire) < n {
+            std::thread::yield_now();
+        }
+        let bins = self.bins.get_or_init(|| {
             let mut slabs = std::mem::take(&mut *self.slabs.lock().expect("no panic while held"));
             // The same bins whoever projected what.
             slabs.sort_unstable_by_key(|s| s.z);
-            Bins::file(slabs, &view, tiles, side)
-        })
+            let chunks = tiles.len().div_ceil(CHUNK_TILES);
+            let leaves = slabs.iter().flat_map(|s| s.seen.iter().copied()).collect();
+            let straddling = slabs.into_iter().flat_map(|s| s.straddling).collect();
+            let filing = Filing::new(leaves, &view, tiles, side);
+            // Set before the bins, so every producer that sees the bins sees it too.
+            assert!(self.filing.set(filing).is_ok(), "set once");
+            Bins {
+                chunk_tiles: CHUNK_TILES,
+                chunks: (0..chunks).map(|_| OnceLock::new()).collect(),
+                straddling,
+                ortho_dir: view.ortho_dir,
+            }
+        });
+        let filing = self.filing.get().expect("set with the bins");
+        loop {
+            let c = self.next_chunk.fetch_add(1, Ordering::Relaxed);
+            if c >= bins.chunks.len() {
+                break;
+            }
+            let _done = Done(&self.chunks_done);
+            let chunk = filing.chunk(c, bins.chunk_tiles);
+            assert!(
+                bins.chunks[c].set(chunk).is_ok(),
+                "each chunk is taken once"
+            );
+        }
+        // Chunks other producers took are being filed: wait for them.
+        while self.chunks_done.load(Ordering::Acquire) < bins.chunks.len() {
+            std::thread::yield_now();
+        }
+        bins
+    }
+}
+
+impl Filing {
+    fn new(leaves: Vec<Footprint>, view: &View, tiles: &[Tile], side: u32) -> Filing {
+        let nx = view.w.div_ceil(side) as usize;
+        let ny = view.h.div_ceil(side) as usize;
+        let mut index = vec![u32::MAX; nx * ny];
+        for (i, t) in tiles.iter().enumerate() {
+            index[(t.x0 / side) as usize + nx * (t.y0 / side) as usize] = i as u32;
+        }
+        let rects = tiles
+            .chunks(CHUNK_TILES)
+            .map(|run| {
+                run.iter().fold([u32::MAX, u32::MAX, 0, 0], |r, t| {
+                    let (tx, ty) = (t.x0 / side, t.y0 / side);
+                    [r[0].min(tx), r[1].min(ty), r[2].max(tx), r[3].max(ty)]
+                })
+            })
+            .collect();
+        Filing {
+            leaves,
+            index,
+            nx,
+            rects,
+            side,
+            tiles: tiles.len(),
+        }
+    }
+
+    /// Files the footprints of chunk `c` (tiles `c·per..(c + 1)·per` of the order).
+    fn chunk(&self, c: usize, per: usize) -> Chunk {
+        let first = c * per;
+        let count = per.min(self.tiles - first);
+        let r = self.rects[c];
+        let side = self.side;
+        // Calls `visit(j)` for each tile `first + j` of the chunk that `f` overlaps.
+        // The chunk's tiles' pixels, to pass over the footprints outside them cheaply.
+        let (x0, y0) = (r[0] * side, r[1] * side);
+        let (x1, y1) = (r[2] * side + side - 1, r[3] * side + side - 1);
+        let each = |f: &Footprint, visit: &mut dyn FnMut(usize)| {
+            if f.px[0] > x1 || f.px[1] < x0 || f.py[0] > y1 || f.py[1] < y0 {
+                return;
+            }
+            let tx = [(f.px[0] / side).max(r[0]), (f.px[1] / side).min(r[2])];
+            let ty = [(f.py[0] / side).max(r[1]), (f.py[1] / side).min(r[3])];
+            for y in ty[0]..=ty[1] {
+                for x in tx[0]..=tx[1] {
+                    let j = (self.index[x as usize + self.nx * y as usize] as usize)
+                        .wrapping_sub(first);
+                    if j < count {
+                        visit(j);
+                    }
+                }
+            }
+        };
+        let mut start = vec![0u32; count + 1];
+        for f in &self.leaves {
+            each(f, &mut |j| start[j + 1] += 1);
+        }
+        for j in 0..count {
+            start[j + 1] += start[j];
+        }
+        let mut fill = start.clone();
+        // Every slot is overwritten below.
+        let mut items = vec![EMPTY; start[count] as usize];
+        for f in &self.leaves {
+            each(f, &mut |j| {
+                items[fill[j] as usize] = *f;
+                fill[j] += 1;
+            });
+        }
+        Chunk { start, items }
     }
 }
 
@@ -187,51 +320,11 @@ impl Bins {
         b.bins.into_inner().expect("built")
     }
 
-    /// Files the slabs' footprints under the tiles they overlap.
-    fn file(slabs: Vec<Slab>, view: &View, tiles: &[Tile], side: u32) -> Bins {
-        let (w, h) = (view.w, view.h);
-        let leaves: Vec<Footprint> = slabs.iter().flat_map(|s| s.seen.iter().copied()).collect();
-        let straddling = slabs.into_iter().flat_map(|s| s.straddling).collect();
-        // Tile (tx, ty) of the grid → its index in `tiles`.
-        let (nx, ny) = (w.div_ceil(side) as usize, h.div_ceil(side) as usize);
-        let mut index = vec![u32::MAX; nx * ny];
-        for (i, t) in tiles.iter().enumerate() {
-            index[(t.x0 / side) as usize + nx * (t.y0 / side) as usize] = i as u32;
-        }
-        let each = |f: &Footprint, visit: &mut dyn FnMut(usize)| {
-            for ty in f.py[0] / side..=f.py[1] / side {
-                for tx in f.px[0] / side..=f.px[1] / side {
-                    visit(index[tx as usize + nx * ty as usize] as usize);
-                }
-            }
-        };
-        let mut start = vec![0u32; tiles.len() + 1];
-        for f in &leaves {
-            each(f, &mut |t| start[t + 1] += 1);
-        }
-        for i in 0..tiles.len() {
-            start[i + 1] += start[i];
-        }
-        let mut fill = start.clone();
-        // Every slot is overwritten below.
-        let mut items = vec![EMPTY; start[tiles.len()] as usize];
-        for f in &leaves {
-            each(f, &mut |t| {
-                items[fill[t] as usize] = *f;
-                fill[t] += 1;
-            });
-        }
-        Bins {
-            start,
-            items,
-            straddling,
-            ortho_dir: view.ortho_dir,
-        }
-    }
-
     /// The footprints filed under tile `i`.
     pub fn of_tile(&self, i: usize) -> &[Footprint] {
-        &self.items[self.start[i] as usize..self.start[i + 1] as usize]
+        let chunk = self.chunks[i / self.chunk_tiles].get().expect("filed");
+        let j = i % self.chunk_tiles;
+        &chunk.items[chunk.start[j] as usize..chunk.start[j + 1] as usize]
     }
 
     /// What to subtract from a footprint's depth to get `t` along `ray`'s direction.
@@ -430,6 +523,51 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// Filing in chunks, by several producers at once, gives every tile exactly the
+    /// footprints that overlap it, in slab order, as one pass over all of them does.
+    #[test]
+    fn chunked_filing_matches_a_single_pass() {
+        let (v, occ) = volume();
+        let o = Orbit {
+            azimuth_deg: 35.0,
+            elevation_deg: 25.0,
+            zoom: 1.4,
+            ..Orbit::default()
+        };
+        let cam = Camera::orbit(&v, &o, 301, 203).unwrap();
+        let g = Geometry::new(&v, &occ, &cam, 1.0);
+        let side = 8;
+        let tiles = tiles_in_z_order(cam.width(), cam.height(), side).unwrap();
+        assert!(tiles.len() > 4 * CHUNK_TILES, "several chunks");
+        let view = View::new(&g);
+        let seen: Vec<Footprint> = (0..occ.leaves[2])
+            .flat_map(|z| view.slab(&g, z).seen)
+            .collect();
+        let builder = BinsBuilder::default();
+        std::thread::scope(|s| {
+            for _ in 0..3 {
+                s.spawn(|| builder.get(&g, &tiles, side));
+            }
+        });
+        let bins = builder.get(&g, &tiles, side);
+        let mut filed = 0;
+        for (i, t) in tiles.iter().enumerate() {
+            let want: Vec<_> = seen
+                .iter()
+                .filter(|f| f.overlaps([t.x0, t.y0, t.x0 + t.w, t.y0 + t.h]))
+                .map(|f| (f.cell, f.px, f.py))
+                .collect();
+            let got: Vec<_> = bins
+                .of_tile(i)
+                .iter()
+                .map(|f| (f.cell, f.px, f.py))
+                .collect();
+            assert_eq!(got, want, "tile {i}");
+            filed += got.len();
+        }
+        assert!(filed > seen.len(), "footprints span several tiles");
     }
 
     /// Whether the ray meets the box at some `t ≥ 0` (slab test, a hair conservative).
