@@ -207,6 +207,10 @@ impl Filing {
         let count = per.min(self.tiles - first);
         let r = self.rects[c];
         let side = self.side;
+        // Tiles are mostly a power of two a side: a shift instead of a division per
+        // footprint and chunk (divisions were a few percent of the producer).
+        let shift = side.is_power_of_two().then(|| side.trailing_zeros());
+        let tile_of = |p: u32| shift.map_or(p / side, |k| p >> k);
         // Calls `visit(j)` for each tile `first + j` of the chunk that `f` overlaps.
         // The chunk's tiles' pixels, to pass over the footprints outside them cheaply.
         let (x0, y0) = (r[0] * side, r[1] * side);
@@ -215,8 +219,8 @@ impl Filing {
             if f.px[0] > x1 || f.px[1] < x0 || f.py[0] > y1 || f.py[1] < y0 {
                 return;
             }
-            let tx = [(f.px[0] / side).max(r[0]), (f.px[1] / side).min(r[2])];
-            let ty = [(f.py[0] / side).max(r[1]), (f.py[1] / side).min(r[3])];
+            let tx = [tile_of(f.px[0]).max(r[0]), tile_of(f.px[1]).min(r[2])];
+            let ty = [tile_of(f.py[0]).max(r[1]), tile_of(f.py[1]).min(r[3])];
             for y in ty[0]..=ty[1] {
                 for x in tx[0]..=tx[1] {
                     let j = (self.index[x as usize + self.nx * y as usize] as usize)
