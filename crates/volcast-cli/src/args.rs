@@ -189,6 +189,10 @@ pub struct EngineArgs {
     /// leaf: on or off.
     #[arg(long, value_name = "on|off")]
     pub leaf_boxes: Option<String>,
+    /// The producer projects each 2³ group of occupied, whole leaves as one box: on or
+    /// off.
+    #[arg(long, value_name = "on|off")]
+    pub merged_leaves: Option<String>,
     /// Size of the refining table as a power of two.
     #[arg(long)]
     pub hash_bits: Option<u32>,
@@ -274,6 +278,9 @@ impl EngineArgs {
         }
         if let Some(v) = &self.leaf_boxes {
             o.leaf_boxes = on_off("--leaf-boxes", v)?;
+        }
+        if let Some(v) = &self.merged_leaves {
+            o.merged_leaves = on_off("--merged-leaves", v)?;
         }
         if let Some(v) = self.hash_bits {
             o.hash_bits = v;

@@ -274,6 +274,7 @@ fn print_stats(s: &volcast::Stats) {
     println!("consumer busy ms  {}", list(&s.consumer_busy_ms));
     println!("consumer wait ms  {}", list(&s.consumer_wait_ms));
     println!("rays traversed    {}", s.rays_traversed);
+    println!("footprints        {}", s.footprints);
     println!("segments          {}", s.segments);
     println!("samples evaluated {}", s.samples_evaluated);
     println!("skipped by hash   {}", s.samples_skipped_by_hash);

@@ -334,6 +334,13 @@ fn configs(threads: usize) -> Vec<(&'static str, RenderOptions)> {
             }),
         ),
         (
+            "stream-nomerge",
+            s(RenderOptions {
+                merged_leaves: false,
+                ..base.clone()
+            }),
+        ),
+        (
             "stream-noboxes",
             s(RenderOptions {
                 leaf_boxes: false,
@@ -532,9 +539,9 @@ fn main() {
                 times.push(t.elapsed().as_secs_f64() * 1e3);
                 if verbose {
                     eprintln!(
-                        "{name} {tf}: {:.1} ms setup {:.3} prod {:?} cons {:?} wait {:?} rays {} frusta {} segs {} samples {} skipped {} blockskip {} early {} occ {}/{}",
+                        "{name} {tf}: {:.1} ms setup {:.3} prod {:?} cons {:?} wait {:?} rays {} frusta {} footprints {} segs {} samples {} skipped {} blockskip {} early {} occ {}/{}",
                         s.frame_ms, s.setup_ms, s.producer_busy_ms, s.consumer_busy_ms, s.consumer_wait_ms,
-                        s.rays_traversed, s.frusta_traversed, s.segments, s.samples_evaluated,
+                        s.rays_traversed, s.frusta_traversed, s.footprints, s.segments, s.samples_evaluated,
                         s.samples_skipped_by_hash, s.samples_skipped_by_blocks, s.rays_terminated_early, s.occupied_leaves, s.leaves
                     );
                 }

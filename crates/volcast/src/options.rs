@@ -153,6 +153,9 @@ pub struct RenderOptions {
     /// The producer tests each 8³ leaf's box of kept sub-blocks instead of the whole
     /// leaf (with the block mask; producer.rs).
     pub leaf_boxes: bool,
+    /// The frustum scheme projects a 2³ group of occupied, whole leaves as one box
+    /// (producer.rs): the same rays meet it, with an eighth of the footprints.
+    pub merged_leaves: bool,
 }
 
 impl Default for RenderOptions {
@@ -189,6 +192,7 @@ impl Default for RenderOptions {
             block_mask: true,
             sub_blocks: true,
             leaf_boxes: true,
+            merged_leaves: true,
         }
     }
 }

@@ -110,6 +110,9 @@ pub struct Geometry<'a> {
     /// The frustum tests then see that box instead of the whole leaf (exact: samples
     /// outside it are dropped by the mask anyway).
     pub tight: Option<&'a [LeafBox]>,
+    /// The frustum scheme's bins project each 2³ group of occupied, whole leaves away
+    /// from the faces as one box ([`Geometry::occupied_boxes_of_slab_pair`]).
+    pub merge: bool,
 }
 
 impl<'a> Geometry<'a> {
@@ -133,6 +136,7 @@ impl<'a> Geometry<'a> {
             orthographic: matches!(camera.projection(), Projection::Orthographic { .. }),
             rays: RayGen::new(volume, camera),
             tight: None,
+            merge: false,
         }
     }
 
@@ -424,6 +428,12 @@ pub fn project(lo: Vec3, hi: Vec3, o: Vec3, d: Vec3) -> (f64, f64) {
     (a, b)
 }
 
+/// Levels of leaf groups the frustum scheme may merge: groups up to `2^MERGE_LEVELS`
+/// leaves a side.
+pub const MERGE_LEVELS: u8 = 1;
+/// Leaves a side of the largest group, and of a slab of them.
+pub const MERGE_SIDE: usize = 1 << MERGE_LEVELS;
+
 impl Geometry<'_> {
     /// Every occupied grid cell of the real leaves in slab `z` (and of the ghost cells
     /// beside them at the volume's faces) with a non-empty (clipped, narrowed) box: calls
@@ -434,8 +444,99 @@ impl Geometry<'_> {
         emit: &mut impl FnMut([u32; 3], Vec3, Vec3),
     ) {
         let n = self.occ.leaves;
-        // A real leaf's grid cell is one more; the ghost cells 0 and n + 1 share the
-        // occupancy of the first and last real leaves.
+        for y in 0..n[1] {
+            for x in 0..n[0] {
+                self.occupied_cells_of_leaf(x, y, z, emit);
+            }
+        }
+    }
+
+    /// As [`Geometry::occupied_cells_of_leaf_slab`] for the leaf slabs
+    /// `z·G .. (z + 1)·G` with `G` = [`MERGE_SIDE`] leaves, except that a cubic group of
+    /// `2^l` leaves a side (l ≥ 1, the largest first) away from the volume's faces whose
+    /// leaves are all occupied and whole (no leaf box narrows them) comes as one box:
+    /// `emit(cell, l, lo, hi)` with `cell` its first leaf's grid cell (l = 0: one grid
+    /// cell). Its box is the union of its leaves', so every ray that meets one of them
+    /// meets it, and dense regions cost a fraction of the footprints.
+    pub fn occupied_boxes_of_group_slab(
+        &self,
+        z: usize,
+        emit: &mut impl FnMut([u32; 3], u8, Vec3, Vec3),
+    ) {
+        let n = self.occ.leaves;
+        for y in 0..n[1].div_ceil(MERGE_SIDE) {
+            for x in 0..n[0].div_ceil(MERGE_SIDE) {
+                self.group(MERGE_LEVELS, [x, y, z].map(|c| c * MERGE_SIDE), emit);
+            }
+        }
+    }
+
+    /// The group of `2^level` leaves a side from leaf `first` (see
+    /// [`Geometry::occupied_boxes_of_group_slab`]).
+    fn group(&self, level: u8, first: [usize; 3], emit: &mut impl FnMut([u32; 3], u8, Vec3, Vec3)) {
+        let n = self.occ.leaves;
+        let side = 1usize << level;
+        if first.iter().zip(n).any(|(&f, n)| f >= n) {
+            return;
+        }
+        if level == 0 {
+            let [x, y, z] = first;
+            self.occupied_cells_of_leaf(x, y, z, &mut |c, lo, hi| emit(c, 0, lo, hi));
+            return;
+        }
+        // Inside the faces: every leaf of the group in 1 ..= n − 2 on each axis.
+        let inner = (0..3).all(|a| first[a] >= 1 && first[a] + side < n[a]);
+        let whole = |l: [usize; 3]| {
+            let i = l[0] + n[0] * (l[1] + n[1] * l[2]);
+            self.occ.leaf[i]
+                && self.tight.is_none_or(|t| {
+                    let b = t[i];
+                    let top = (self.occ.leaf_size / 2 - 1) as u8;
+                    b.lo == [0; 3] && b.hi == [top; 3]
+                })
+        };
+        if inner
+            && (0..side * side * side).all(|k| {
+                whole([
+                    first[0] + k % side,
+                    first[1] + (k / side) % side,
+                    first[2] + k / (side * side),
+                ])
+            })
+        {
+            let c = first.map(|f| f as u32 + 1);
+            let last = c.map(|f| f + side as u32 - 1);
+            let (lo, _) = self.cell_box(0, c).expect("an inner leaf");
+            let (_, hi) = self.cell_box(0, last).expect("an inner leaf");
+            emit(c, level, lo.mul(self.spacing), hi.mul(self.spacing));
+            return;
+        }
+        let h = side / 2;
+        for k in 0..8 {
+            let sub = [
+                first[0] + (k & 1) * h,
+                first[1] + ((k >> 1) & 1) * h,
+                first[2] + (k >> 2) * h,
+            ];
+            self.group(level - 1, sub, emit);
+        }
+    }
+
+    /// The grid cells of real leaf `(x, y, z)` (itself and the ghost cells beside it at the
+    /// volume's faces: a real leaf's grid cell is one more, and the ghost cells 0 and
+    /// n + 1 share the occupancy of the first and last real leaves) with a non-empty
+    /// (clipped, narrowed) box, if it is occupied.
+    fn occupied_cells_of_leaf(
+        &self,
+        x: usize,
+        y: usize,
+        z: usize,
+        emit: &mut impl FnMut([u32; 3], Vec3, Vec3),
+    ) {
+        let n = self.occ.leaves;
+        if !self.occ.leaf[x + n[0] * (y + n[1] * z)] {
+            return;
+        }
         let beside = |l: usize, n: usize| -> ([u32; 3], usize) {
             let g = l as u32 + 1;
             match (l == 0, l + 1 == n) {
@@ -445,22 +546,14 @@ impl Geometry<'_> {
                 (false, false) => ([g, 0, 0], 1),
             }
         };
+        let (gx, nx) = beside(x, n[0]);
+        let (gy, ny) = beside(y, n[1]);
         let (gz, nz) = beside(z, n[2]);
-        for y in 0..n[1] {
-            let (gy, ny) = beside(y, n[1]);
-            let row = n[0] * (y + n[1] * z);
-            for x in 0..n[0] {
-                if !self.occ.leaf[row + x] {
-                    continue;
-                }
-                let (gx, nx) = beside(x, n[0]);
-                for &cz in &gz[..nz] {
-                    for &cy in &gy[..ny] {
-                        for &cx in &gx[..nx] {
-                            if let Some((lo, hi)) = self.leaf_cell_box([cx, cy, cz]) {
-                                emit([cx, cy, cz], lo.mul(self.spacing), hi.mul(self.spacing));
-                            }
-                        }
+        for &cz in &gz[..nz] {
+            for &cy in &gy[..ny] {
+                for &cx in &gx[..nx] {
+                    if let Some((lo, hi)) = self.leaf_cell_box([cx, cy, cz]) {
+                        emit([cx, cy, cz], lo.mul(self.spacing), hi.mul(self.spacing));
                     }
                 }
             }

@@ -27,8 +27,12 @@ pub const MARGIN_PX: f64 = 0.01;
 /// One occupied leaf's place on the image and along the rays.
 #[derive(Debug, Clone, Copy)]
 pub struct Footprint {
-    /// Traversal-grid cell (for the refining hash).
+    /// Traversal-grid cell (for the refining hash); of a merged group, the first of the
+    /// cells the box stands for.
     pub cell: [u32; 3],
+    /// The box is a group of `2^merged` leaves a side
+    /// ([`Geometry::occupied_boxes_of_group_slab`]); 0: one grid cell.
+    pub merged: u8,
     /// Pixel columns and rows (inclusive) whose centre rays may meet the box.
     pub px: [u32; 2],
     pub py: [u32; 2],
@@ -38,6 +42,19 @@ pub struct Footprint {
 }
 
 impl Footprint {
+    /// The traversal-grid cells the box stands for.
+    pub fn cells(&self) -> impl Iterator<Item = [u32; 3]> + '_ {
+        let side = 1u32 << self.merged;
+        let c = self.cell;
+        (0..side * side * side).map(move |k| {
+            [
+                c[0] + k % side,
+                c[1] + (k / side) % side,
+                c[2] + k / (side * side),
+            ]
+        })
+    }
+
     /// Whether the footprint overlaps the pixel rectangle `[x0, x1) × [y0, y1)`.
     #[inline]
     pub fn overlaps(&self, r: [u32; 4]) -> bool {
@@ -59,6 +76,8 @@ pub struct Bins {
     pub straddling: Vec<Straddler>,
     /// Orthographic: the rays' common direction (a depth minus `origin · dir` is `t`).
     pub ortho_dir: Option<Vec3>,
+    /// Boxes projected (each filed under every tile it overlaps).
+    pub footprints: usize,
 }
 
 /// The footprints of a run of tiles.
@@ -111,6 +130,11 @@ struct Filing {
 }
 
 impl BinsBuilder {
+    /// The bins, if a producer has built them this frame.
+    pub fn built(&self) -> Option<&Bins> {
+        self.bins.get()
+    }
+
     /// The bins of `g` over `tiles` (square tiles of side `side`, edge tiles cut by the
     /// image), built on first use.
     pub fn get(&self, g: &Geometry, tiles: &[Tile], side: u32) -> &Bins {
@@ -119,7 +143,7 @@ impl BinsBuilder {
                 return b;
             }
         }
-        let n = g.occ.leaves[2];
+        let n = view_slabs(g);
         let view = View::new(g);
         loop {
             let z = self.next.fetch_add(1, Ordering::Relaxed);
@@ -142,8 +166,9 @@ impl BinsBuilder {
             slabs.sort_unstable_by_key(|s| s.z);
             let chunks = tiles.len().div_ceil(CHUNK_TILES);
             let leaves = slabs.iter().flat_map(|s| s.seen.iter().copied()).collect();
-            let straddling = slabs.into_iter().flat_map(|s| s.straddling).collect();
+            let straddling: Vec<Straddler> = slabs.into_iter().flat_map(|s| s.straddling).collect();
             let filing = Filing::new(leaves, &view, tiles, side);
+            let footprints = filing.leaves.len() + straddling.len();
             // Set before the bins, so every producer that sees the bins sees it too.
             assert!(self.filing.set(filing).is_ok(), "set once");
             Bins {
@@ -151,6 +176,7 @@ impl BinsBuilder {
                 chunks: (0..chunks).map(|_| OnceLock::new()).collect(),
                 straddling,
                 ortho_dir: view.ortho_dir,
+                footprints,
             }
         });
         let filing = self.filing.get().expect("set with the bins");
@@ -280,11 +306,12 @@ impl View {
         }
     }
 
-    /// The footprints of the occupied leaves in slab `z`.
+    /// The footprints of the occupied leaves in slab `z` (a slab of leaf groups when
+    /// leaves are merged).
     fn slab(&self, g: &Geometry, z: usize) -> Slab {
         let (w, h) = (self.w, self.h);
         let (mut seen, mut straddling) = (Vec::new(), Vec::new());
-        g.occupied_cells_of_leaf_slab(z, &mut |cell, lo, hi| {
+        let mut each = |cell: [u32; 3], merged: u8, lo: Vec3, hi: Vec3| {
             let depth = match (self.apex, self.ortho_dir) {
                 (Some(e), _) => apex_depth(e, lo, hi),
                 (None, Some(d)) => project(lo, hi, Vec3::ZERO, d),
@@ -292,6 +319,7 @@ impl View {
             };
             let f = Footprint {
                 cell,
+                merged,
                 px: [0, w - 1],
                 py: [0, h - 1],
                 depth,
@@ -307,12 +335,28 @@ impl View {
                     }
                 }
             }
-        });
+        };
+        if g.merge {
+            g.occupied_boxes_of_group_slab(z, &mut each);
+        } else {
+            g.occupied_cells_of_leaf_slab(z, &mut |cell, lo, hi| each(cell, 0, lo, hi));
+        }
         Slab {
             z,
             seen,
             straddling,
         }
+    }
+}
+
+/// How many slabs of footprints a frame has: leaf slabs, or slabs of leaf groups when
+/// leaves are merged.
+fn view_slabs(g: &Geometry) -> usize {
+    let n = g.occ.leaves[2];
+    if g.merge {
+        n.div_ceil(crate::producer::MERGE_SIDE)
+    } else {
+        n
     }
 }
 
@@ -340,6 +384,7 @@ impl Bins {
 
 const EMPTY: Footprint = Footprint {
     cell: [0; 3],
+    merged: 0,
     px: [0; 2],
     py: [0; 2],
     depth: (0.0, 0.0),
@@ -450,10 +495,18 @@ mod tests {
 
     /// A volume with scattered occupied leaves, oblique and anisotropic.
     fn volume() -> (Volume, Occupancy) {
+        volume_with_ball(0.0)
+    }
+
+    /// [`volume`] plus a solid ball of `radius` (a fraction of the side) off the centre:
+    /// whole 2³ groups of occupied leaves inside it.
+    fn volume_with_ball(radius: f64) -> (Volume, Occupancy) {
         let n = 40;
         let mut d = vec![0u8; n * n * n];
+        let r = radius * n as f64;
         for (i, x) in d.iter_mut().enumerate() {
-            if (i * 7919) % 211 == 0 {
+            let p = [i % n, (i / n) % n, i / (n * n)].map(|c| c as f64 - 0.45 * n as f64);
+            if (i * 7919) % 211 == 0 || p.iter().map(|c| c * c).sum::<f64>() < r * r {
                 *x = 200;
             }
         }
@@ -599,13 +652,32 @@ mod tests {
     #[test]
     fn candidates_hold_every_leaf_a_pixel_ray_meets() {
         let (v, occ) = volume();
+        assert_eq!(check_candidates(&v, &occ, false), 0);
+    }
+
+    /// The same with 2³ groups of whole leaves merged into one box: a merged box stands
+    /// for each of its leaves.
+    #[test]
+    fn merged_candidates_hold_every_leaf_a_pixel_ray_meets() {
+        let (v, occ) = volume_with_ball(0.3);
+        let merged = check_candidates(&v, &occ, true);
+        assert!(merged > 0, "the ball holds whole groups of leaves");
+    }
+
+    /// Checks every camera's candidates; returns how many merged footprints it met.
+    fn check_candidates(v: &Volume, occ: &Occupancy, merge: bool) -> usize {
         let mut straddled = false;
-        for (ci, cam) in cameras(&v).into_iter().enumerate() {
-            let g = Geometry::new(&v, &occ, &cam, 1.0);
+        let mut merged = 0;
+        for (ci, cam) in cameras(v).into_iter().enumerate() {
+            let mut g = Geometry::new(v, occ, &cam, 1.0);
+            g.merge = merge;
             let side = 16;
             let tiles = tiles_in_z_order(cam.width(), cam.height(), side).unwrap();
             let bins = Bins::build(&g, &tiles, side);
             straddled |= !bins.straddling.is_empty();
+            merged += (0..tiles.len())
+                .map(|i| bins.of_tile(i).iter().filter(|f| f.merged > 0).count())
+                .sum::<usize>();
             let mut boxes = Vec::new();
             for z in 0..occ.leaves[2] {
                 g.occupied_cells_of_leaf_slab(z, &mut |c, lo, hi| boxes.push((c, lo, hi)));
@@ -632,17 +704,18 @@ mod tests {
                         ],
                         g.orthographic,
                     );
-                    let mut got: Vec<[u32; 3]> = bins
+                    // Each candidate leaf, and whether it came in a merged box.
+                    let mut got: Vec<([u32; 3], u8)> = bins
                         .of_tile(i)
                         .iter()
                         .filter(|b| b.overlaps(r))
-                        .map(|b| b.cell)
+                        .flat_map(|b| b.cells().map(|c| (c, b.merged)))
                         .collect();
                     got.extend(
                         bins.straddling
                             .iter()
                             .filter(|(_, [lo, hi])| f.meets(*lo, *hi))
-                            .map(|(b, _)| b.cell),
+                            .flat_map(|(b, _)| b.cells().map(|c| (c, b.merged))),
                     );
                     for &(c, lo, hi) in &boxes {
                         let hit = (r[1]..r[3]).any(|y| {
@@ -652,11 +725,13 @@ mod tests {
                         if hit {
                             hit_total += 1;
                             assert!(
-                                got.contains(&c),
+                                got.iter().any(|g| g.0 == c),
                                 "camera {ci} tile {i} rect {r:?}: leaf {c:?} missed"
                             );
                         }
-                        if got.contains(&c) && !f.meets(lo, hi) {
+                        // A merged box's leaves are candidates when the box meets the
+                        // frustum, not each of them: only single leaves count here.
+                        if got.contains(&(c, 0)) && !f.meets(lo, hi) {
                             beyond += 1;
                         }
                     }
@@ -672,5 +747,6 @@ mod tests {
             straddled,
             "the camera inside the volume has leaves on its plane"
         );
+        merged
     }
 }

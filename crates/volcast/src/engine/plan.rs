@@ -323,6 +323,11 @@ impl<'a> FramePlan<'a> {
         )
     }
 
+    /// Boxes the frustum scheme projected this frame (0 before any producer needed them).
+    pub fn footprints(&self) -> u64 {
+        self.bins.built().map_or(0, |b| b.footprints as u64)
+    }
+
     /// The frustum scheme's candidates (built on first use).
     fn bins(&self) -> &Bins {
         self.bins.get(&self.geo, &self.tiles, self.tile_side)
@@ -348,7 +353,7 @@ impl<'a> FramePlan<'a> {
         for f in bins.of_tile(work.index) {
             if f.overlaps(r) {
                 footprints.push(*f);
-                mark(f.cell);
+                f.cells().for_each(&mut mark);
             }
         }
         if !bins.straddling.is_empty() {
@@ -356,7 +361,7 @@ impl<'a> FramePlan<'a> {
             for (f, [lo, hi]) in &bins.straddling {
                 if frustum.meets(*lo, *hi) {
                     footprints.push(*f);
-                    mark(f.cell);
+                    f.cells().for_each(&mut mark);
                 }
             }
         }

@@ -62,6 +62,7 @@ pub fn render(
     if options.leaf_boxes {
         plan.geo.tight = kernel.leaf_boxes_for(occ);
     }
+    plan.geo.merge = options.merged_leaves;
     let workers = options.threads.unwrap_or_else(default_threads);
     // Workers copy each finished tile into the frame under this lock (a few hundred
     // nanoseconds per tile): no tile keeps a buffer of its own until the frame is done.
@@ -101,6 +102,7 @@ pub fn render(
         k_used: plan.k.k,
         proposition1_fallbacks: plan.k.fallback as u64,
         proposition1_holds: plan.k.holds,
+        footprints: plan.footprints(),
         ..Stats::default()
     };
     for o in &outs {
