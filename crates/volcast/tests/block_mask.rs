@@ -1,5 +1,7 @@
 //! The block mask (kernel/blocks.rs) only drops samples that cannot change a pixel:
-//! frames with it on and off agree on every code path, and it does drop samples.
+//! frames with it on and off agree on every code path, and it does drop samples. The
+//! producer's narrowings around it (leaf boxes, merged leaves) hand the kernel other
+//! ranges but never drop a sample it evaluates.
 
 use std::sync::Arc;
 
@@ -8,7 +10,7 @@ use volcast::kernel::{available_levels, SimdLevel};
 use volcast::options::SimdChoice;
 use volcast::phantom::shepp_logan;
 use volcast::presets::preset;
-use volcast::{Camera, EngineKind, Mode, RenderOptions, Renderer, Scene};
+use volcast::{Camera, EngineKind, Mode, RenderOptions, Renderer, Scene, Stats, Volume};
 
 /// The option that selects `level`.
 fn choice(level: SimdLevel) -> SimdChoice {
@@ -101,15 +103,17 @@ fn frames_with_and_without_the_block_mask_agree() {
     }
 }
 
-/// The producer's leaf boxes (the kept sub-blocks' box per 8³ leaf) only cut samples the
-/// mask drops anyway: the same samples are evaluated and the frames agree, in every mode
-/// the mask serves, on every SIMD path, while fewer samples are handed to the kernel.
-#[test]
-fn leaf_boxes_keep_every_evaluated_sample() {
-    let volume = Arc::new(shepp_logan(64));
+/// Renders four views of `volume` in DVR and MIP on every SIMD path with `base` options
+/// and with `other` (the same options changed), asserts that both evaluate the same
+/// samples and that their frames agree to rounding, and hands each pair's stats to
+/// `seen` (level, base's, other's).
+fn same_samples(
+    volume: &Arc<Volume>,
+    base: &RenderOptions,
+    other: impl Fn(&RenderOptions) -> RenderOptions,
+    mut seen: impl FnMut(SimdLevel, &Stats, &Stats),
+) {
     for level in available_levels() {
-        let simd = choice(level);
-        let mut handed = [0u64; 2];
         for mode in [Mode::Dvr, Mode::Mip] {
             let mut scene = Scene::new(volume.clone(), preset("shepp-logan").unwrap());
             scene.mode = mode;
@@ -121,23 +125,19 @@ fn leaf_boxes_keep_every_evaluated_sample() {
                     orthographic: i == 2,
                     ..Orbit::default()
                 };
-                let cam = Camera::orbit(&volume, &orbit, 64, 48).unwrap();
+                let cam = Camera::orbit(volume, &orbit, 64, 48).unwrap();
                 let with = RenderOptions {
-                    simd,
+                    simd: choice(level),
                     threads: Some(2),
                     early_termination: None,
-                    ..RenderOptions::default()
+                    ..base.clone()
                 };
-                let without = RenderOptions {
-                    leaf_boxes: false,
-                    ..with.clone()
-                };
+                let without = other(&with);
                 let what = format!("{level:?} {mode:?} view {i}");
                 let (a, sa) = Renderer::new().render(&scene, &cam, &with).unwrap();
                 let (b, sb) = Renderer::new().render(&scene, &cam, &without).unwrap();
                 assert_eq!(sa.samples_evaluated, sb.samples_evaluated, "{what}");
-                handed[0] += sb.samples_evaluated + sb.samples_skipped_by_blocks;
-                handed[1] += sa.samples_evaluated + sa.samples_skipped_by_blocks;
+                seen(level, &sa, &sb);
                 // The same samples, but batches start at other samples, and a batch's
                 // positions step in f32 from its first: they differ by rounding.
                 for (p, q) in a.pixels().iter().zip(b.pixels()) {
@@ -147,9 +147,69 @@ fn leaf_boxes_keep_every_evaluated_sample() {
                 }
             }
         }
+    }
+}
+
+/// The producer's leaf boxes (the kept sub-blocks' box per 8³ leaf) only cut samples the
+/// mask drops anyway: the same samples are evaluated and the frames agree, in every mode
+/// the mask serves, on every SIMD path, while fewer samples are handed to the kernel.
+#[test]
+fn leaf_boxes_keep_every_evaluated_sample() {
+    let volume = Arc::new(shepp_logan(64));
+    let mut handed = std::collections::BTreeMap::new();
+    let no_boxes = |o: &RenderOptions| RenderOptions {
+        leaf_boxes: false,
+        ..o.clone()
+    };
+    same_samples(
+        &volume,
+        &RenderOptions::default(),
+        no_boxes,
+        |level, sa, sb| {
+            let h: &mut [u64; 2] = handed.entry(format!("{level:?}")).or_default();
+            h[0] += sb.samples_evaluated + sb.samples_skipped_by_blocks;
+            h[1] += sa.samples_evaluated + sa.samples_skipped_by_blocks;
+        },
+    );
+    assert_eq!(handed.len(), available_levels().len());
+    for (level, h) in handed {
         assert!(
-            handed[1] < handed[0],
-            "{level:?}: boxes handed out as many samples: {handed:?}"
+            h[1] < h[0],
+            "{level}: boxes handed out as many samples: {h:?}"
+        );
+    }
+}
+
+/// Merged leaves (`RenderOptions::merged_leaves`): the frustum scheme projects a 2³ group
+/// of occupied, whole leaves as one box, the union of the eight, so every ray still gets
+/// every sample of its occupied leaves: with and without merging (and with leaf boxes on
+/// or off) the same samples are evaluated and the frames agree, on every SIMD path,
+/// while fewer boxes are projected.
+#[test]
+fn merged_leaves_keep_every_evaluated_sample() {
+    let volume = Arc::new(shepp_logan(96));
+    let mut footprints = std::collections::BTreeMap::new();
+    for leaf_boxes in [true, false] {
+        let base = RenderOptions {
+            leaf_boxes,
+            ..RenderOptions::default()
+        };
+        let single = |o: &RenderOptions| RenderOptions {
+            merged_leaves: false,
+            ..o.clone()
+        };
+        same_samples(&volume, &base, single, |level, sa, sb| {
+            assert!(sa.footprints <= sb.footprints, "{level:?}");
+            let f: &mut [u64; 2] = footprints.entry(format!("{level:?}")).or_default();
+            f[0] += sb.footprints;
+            f[1] += sa.footprints;
+        });
+    }
+    assert_eq!(footprints.len(), available_levels().len());
+    for (level, f) in footprints {
+        assert!(
+            f[1] * 10 < f[0] * 9,
+            "{level}: merging projected nearly as many boxes: {f:?}"
         );
     }
 }
