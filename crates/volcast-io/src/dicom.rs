@@ -328,6 +328,14 @@ fn check_lengths(b: &[u8]) -> Result<(), String> {
             let el = rd16(b, pos + 2, be);
             let len = rd32(b, pos + 4, be);
             pos += 8;
+            // A delimiter carries no value. The parser skips none after it where it
+            // expects an item, but reads one of the declared length where it expects an
+            // element, so with a length the two walks could part: refuse it.
+            if matches!(el, 0xE00D | 0xE0DD) && len != 0 && len != u32::MAX {
+                return Err(format!(
+                    "delimiter ({group:04X},{el:04X}) declares {len} bytes; delimiters carry none"
+                ));
+            }
             match el {
                 0xE000 if len != u32::MAX => {
                     let e = checked_end(pos, len, end, (group, el))?;
@@ -342,7 +350,7 @@ fn check_lengths(b: &[u8]) -> Result<(), String> {
                 }
                 0xE000 => {}
                 _ if len != u32::MAX => {
-                    // Delimiters carry 0; any other length must fit too.
+                    // Delimiters carry 0 (checked above); any other length must fit too.
                     pos = checked_end(pos, len, end, (group, el))?;
                 }
                 _ => {}

@@ -99,6 +99,17 @@ fn fuzz_found_dicom_meta_group_is_walked_as_the_parser_walks_it() {
 }
 
 #[test]
+fn fuzz_found_dicom_delimiter_with_a_length_is_refused() {
+    // Found by the `dicom` fuzz target: a sequence delimiter (FFFE,E0DD) declaring 1 byte.
+    // The parser, expecting an item there, skips no value after it; the length check
+    // skipped the byte, so the two walks parted and the parser met a header declaring
+    // 4 GB (0xFFFFFF11) that the check never saw. Delimiters carry no value, so one with
+    // a length is now refused.
+    let e = malformed_support::error_of("fuzz-dicom-delimiter-length.dcm");
+    assert!(e.contains("delimiter (FFFE,E0DD) declares 1 bytes"), "{e}");
+}
+
+#[test]
 fn fuzz_found_dicom_item_tag_in_the_meta_group_has_no_vr() {
     // Found by the `dicom` fuzz target: a (FFFE,xxxx) tag inside an overlong file meta
     // group, which the parser reads without a VR (tag and 4-byte length) while the length
