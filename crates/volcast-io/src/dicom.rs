@@ -297,8 +297,10 @@ fn check_lengths(b: &[u8]) -> Result<(), String> {
         let start = pos + hdr;
         let end = checked_end(start, len, b.len(), tag)?;
         if tag == (0x0002, 0x0010) {
+            // Trimmed as the parser trims it (any trailing whitespace and NULs), so
+            // that both read the data set in the same transfer syntax.
             ts = String::from_utf8_lossy(&b[start..end])
-                .trim_end_matches(['\0', ' '])
+                .trim_end_matches(|c: char| c.is_whitespace() || c == '\0')
                 .to_string();
         }
         read = read.saturating_add(hdr as u32).saturating_add(len);

@@ -110,6 +110,19 @@ fn fuzz_found_dicom_delimiter_with_a_length_is_refused() {
 }
 
 #[test]
+fn fuzz_found_dicom_transfer_syntax_is_trimmed_as_the_parser_trims_it() {
+    // Found by the `dicom` fuzz target: a transfer syntax UID "1.2.840.10008.1.2" followed
+    // by a newline and tabs. The parser trims any trailing whitespace and reads the data
+    // set as implicit VR; the length check trimmed only NULs and spaces, took the default,
+    // explicit VR, and so never read the header declaring 4 GB that the parser met.
+    let e = malformed_support::error_of("fuzz-dicom-transfer-syntax-whitespace.dcm");
+    assert!(
+        e.contains("element (0000,0000) declares 4143972352 bytes"),
+        "{e}"
+    );
+}
+
+#[test]
 fn fuzz_found_dicom_item_tag_in_the_meta_group_has_no_vr() {
     // Found by the `dicom` fuzz target: a (FFFE,xxxx) tag inside an overlong file meta
     // group, which the parser reads without a VR (tag and 4-byte length) while the length
