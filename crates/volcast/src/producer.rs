@@ -111,7 +111,7 @@ pub struct Geometry<'a> {
     /// outside it are dropped by the mask anyway).
     pub tight: Option<&'a [LeafBox]>,
     /// The frustum scheme's bins project each 2³ group of occupied, whole leaves away
-    /// from the faces as one box ([`Geometry::occupied_boxes_of_slab_pair`]).
+    /// from the faces as one box ([`Geometry::occupied_boxes_of_group_slab`]).
     pub merge: bool,
 }
 
@@ -434,6 +434,11 @@ pub const MERGE_LEVELS: u8 = 1;
 /// Leaves a side of the largest group, and of a slab of them.
 pub const MERGE_SIDE: usize = 1 << MERGE_LEVELS;
 
+/// The offsets of a cube of `side` cells a side from its first cell, x fastest.
+pub fn cube_offsets(side: u32) -> impl Iterator<Item = [u32; 3]> {
+    (0..side * side * side).map(move |k| [k % side, (k / side) % side, k / (side * side)])
+}
+
 impl Geometry<'_> {
     /// Every occupied grid cell of the real leaves in slab `z` (and of the ghost cells
     /// beside them at the volume's faces) with a non-empty (clipped, narrowed) box: calls
@@ -496,13 +501,7 @@ impl Geometry<'_> {
                 })
         };
         if inner
-            && (0..side * side * side).all(|k| {
-                whole([
-                    first[0] + k % side,
-                    first[1] + (k / side) % side,
-                    first[2] + k / (side * side),
-                ])
-            })
+            && cube_offsets(side as u32).all(|o| whole([0, 1, 2].map(|a| first[a] + o[a] as usize)))
         {
             let c = first.map(|f| f as u32 + 1);
             let last = c.map(|f| f + side as u32 - 1);

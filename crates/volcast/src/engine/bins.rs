@@ -17,7 +17,7 @@ use std::sync::{Mutex, OnceLock};
 
 use crate::camera::Camera;
 use crate::math::{ceil_fast, floor_fast, Vec3};
-use crate::producer::{apex_depth, half_extent, project, Geometry};
+use crate::producer::{apex_depth, cube_offsets, half_extent, project, Geometry};
 use crate::tiles::Tile;
 
 /// Pixel centres within this distance of a footprint count as inside it (the frustum
@@ -44,15 +44,8 @@ pub struct Footprint {
 impl Footprint {
     /// The traversal-grid cells the box stands for.
     pub fn cells(&self) -> impl Iterator<Item = [u32; 3]> + '_ {
-        let side = 1u32 << self.merged;
         let c = self.cell;
-        (0..side * side * side).map(move |k| {
-            [
-                c[0] + k % side,
-                c[1] + (k / side) % side,
-                c[2] + k / (side * side),
-            ]
-        })
+        cube_offsets(1 << self.merged).map(move |o| [c[0] + o[0], c[1] + o[1], c[2] + o[2]])
     }
 
     /// Whether the footprint overlaps the pixel rectangle `[x0, x1) × [y0, y1)`.
@@ -237,10 +230,10 @@ impl Filing {
         // footprint and chunk (divisions were a few percent of the producer).
         let shift = side.is_power_of_two().then(|| side.trailing_zeros());
         let tile_of = |p: u32| shift.map_or(p / side, |k| p >> k);
-        // Calls `visit(j)` for each tile `first + j` of the chunk that `f` overlaps.
         // The chunk's tiles' pixels, to pass over the footprints outside them cheaply.
         let (x0, y0) = (r[0] * side, r[1] * side);
         let (x1, y1) = (r[2] * side + side - 1, r[3] * side + side - 1);
+        // Calls `visit(j)` for each tile `first + j` of the chunk that `f` overlaps.
         let each = |f: &Footprint, visit: &mut dyn FnMut(usize)| {
             if f.px[0] > x1 || f.px[1] < x0 || f.py[0] > y1 || f.py[1] < y0 {
                 return;
