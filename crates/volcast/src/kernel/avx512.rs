@@ -661,19 +661,8 @@ unsafe fn shade<const K: u8>(
     let cos = _mm512_abs_ps(_mm512_maskz_div_ps(lit, dot, len));
     let spec = match light.whole_shininess {
         Some(e) => {
-            // c^e by square-and-multiply on c clamped to [0, 1] (the table's domain).
-            let mut base = _mm512_min_ps(cos, one);
-            let mut acc = one;
-            let mut e = e;
-            while e > 0 {
-                if e & 1 == 1 {
-                    acc = _mm512_mul_ps(acc, base);
-                }
-                e >>= 1;
-                if e > 0 {
-                    base = _mm512_mul_ps(base, base);
-                }
-            }
+            // c^e on c clamped to [0, 1] (the table's domain).
+            let acc = super::pow_whole(_mm512_min_ps(cos, one), e, |a, b| _mm512_mul_ps(a, b));
             _mm512_maskz_mov_ps(lit, acc)
         }
         None => {

@@ -108,6 +108,44 @@ impl LightF32 {
     }
 }
 
+/// `c^e` for a whole `e ≥ 1`, `mul` being a SIMD path's product. The usual exponents
+/// get straight-line products (the compiler unrolls a constant exponent); others take
+/// the loop. A loop on the exponent cost 5–9 % of a shaded frame on foot: its
+/// branches and its serial products sit in every batch.
+#[inline(always)]
+pub(crate) fn pow_whole<V: Copy>(c: V, e: u32, mul: impl Fn(V, V) -> V) -> V {
+    macro_rules! fixed {
+        ($($n:literal)*) => {
+            match e {
+                $($n => square_and_multiply(c, $n, &mul),)*
+                _ => square_and_multiply(c, e, &mul),
+            }
+        };
+    }
+    fixed!(1 2 3 4 5 6 8 10 12 16 20 24 25 30 32 40 48 50 60 64 80 96 100 128)
+}
+
+/// `c^e` (`e ≥ 1`) by repeated squaring.
+#[inline(always)]
+fn square_and_multiply<V: Copy>(c: V, e: u32, mul: &impl Fn(V, V) -> V) -> V {
+    let mut base = c;
+    let mut e = e;
+    while e & 1 == 0 {
+        base = mul(base, base);
+        e >>= 1;
+    }
+    let mut acc = base;
+    e >>= 1;
+    while e > 0 {
+        base = mul(base, base);
+        if e & 1 == 1 {
+            acc = mul(acc, base);
+        }
+        e >>= 1;
+    }
+    acc
+}
+
 /// The per-frame constants every code path reads.
 pub(crate) struct Shared {
     pub mode: Mode,
@@ -765,6 +803,22 @@ impl Default for Raw {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Every whole shininess the SIMD paths accept, the fixed exponents and the loop
+    /// alike, against `powi` in double precision.
+    #[test]
+    fn whole_powers_match_powi() {
+        for e in 1..=1024u32 {
+            for c in [0.0f32, 0.3, 0.9, 0.999, 1.0] {
+                let got = pow_whole(c, e, |a, b| a * b) as f64;
+                let want = (c as f64).powi(e as i32);
+                assert!(
+                    (got - want).abs() <= 1e-6 + 1e-4 * want,
+                    "{c}^{e}: {got} against {want}"
+                );
+            }
+        }
+    }
 
     #[test]
     fn indices_walk_ranges_in_order_and_clip_to_the_span() {
