@@ -737,7 +737,6 @@ unsafe fn run<const K: u8>(
     filter: Option<&Filter>,
 ) -> Raw {
     let mut out = Raw::default();
-    let mut idx = [0u32; W];
     let mut it = Indices::new(ranges, ray.span.count);
     let zero = _mm512_setzero_ps();
     let one = _mm512_set1_ps(1.0);
@@ -787,30 +786,27 @@ unsafe fn run<const K: u8>(
             if exhausted {
                 break (0, None, None);
             }
-            // Mostly the next sixteen samples are consecutive: no index list needed.
-            let (n, base, rel) = match it.run_of(W as u32) {
-                Some(first) => (W, first, iota),
-                None => {
-                    let n = it.fill(&mut idx);
-                    if n == 0 {
+            // Mostly the next sixteen samples are consecutive; otherwise the rest of the
+            // range goes as a partial batch into the packing below, never an index list
+            // across ranges (that scalar list cost 1–6 % of a frame).
+            let (n, base) = match it.run_of(W as u32) {
+                Some(first) => (W, first),
+                None => match it.rest_of_range(W as u32) {
+                    Some((first, n)) => (n as usize, first),
+                    None => {
                         exhausted = true;
                         continue;
                     }
-                    let rel = _mm512_cvtepi32_ps(_mm512_sub_epi32(
-                        _mm512_loadu_si512(idx.as_ptr() as *const _),
-                        _mm512_set1_epi32(idx[0] as i32),
-                    ));
-                    (n, idx[0], rel)
-                }
+                },
             };
             let mut m: __mmask16 = if n == W { 0xFFFF } else { (1u16 << n) - 1 };
             let b = ray.point(sh, base);
             let pb = [b[0] as f32, b[1] as f32, b[2] as f32];
-            let p = [0, 1, 2].map(|a| _mm512_fmadd_ps(rel, d[a], _mm512_set1_ps(pb[a])));
+            let p = [0, 1, 2].map(|a| _mm512_fmadd_ps(iota, d[a], _mm512_set1_ps(pb[a])));
             if sh.prefetch {
                 prefetch(g, p, d, size);
             }
-            if filter.is_none() && g.blocks.is_none() {
+            if filter.is_none() && g.blocks.is_none() && m == 0xFFFF {
                 break (m, Some(p), None);
             }
             let c = [0, 1, 2].map(|a| cell(p[a], g.top[a], g.cmax[a]).0);

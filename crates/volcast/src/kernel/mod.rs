@@ -10,8 +10,9 @@
 //!
 //! Samples are taken W at a time from the ranges (a batch may span several ranges; the
 //! order along the ray is kept). A batch's first position is computed in f64 from the
-//! shared ray setup, the others step from it in f32. On AVX-512 the lanes that pass the
-//! block mask are packed into full batches before any voxel is fetched.
+//! shared ray setup, the others step from it in f32. On AVX-512 a batch starts within
+//! one range, and the lanes that pass the block mask (and the short ends of ranges) are
+//! packed into full batches before any voxel is fetched.
 
 use std::ops::Range;
 use std::sync::{Arc, OnceLock};
@@ -330,6 +331,19 @@ impl<'r> Indices<'r> {
             self.cur += w;
             first
         })
+    }
+
+    /// What is left of the current range (fewer than [`Indices::run_of`] asked for), or
+    /// the next range's first samples: `(first, count)`, handing them out; `None` at the end.
+    #[inline(always)]
+    pub fn rest_of_range(&mut self, w: u32) -> Option<(u32, u32)> {
+        if self.cur >= self.end && !self.next_range() {
+            return None;
+        }
+        let first = self.cur;
+        let n = (self.end - first).min(w);
+        self.cur += n;
+        Some((first, n))
     }
 
     /// The sample index `ahead` samples after the last one handed out (for prefetch).
@@ -818,6 +832,38 @@ mod tests {
                 );
             }
         }
+    }
+
+    /// The AVX-512 walk: whole runs of 16 where a range holds them, else what is left of
+    /// the range. Every sample once, in order, each handout inside one range.
+    #[test]
+    fn runs_and_range_ends_hand_out_every_sample_once_in_order() {
+        let ranges = [0..3, 5..5, 7..40, 41..42, 50..90];
+        let mut it = Indices::new(&ranges, 80);
+        let mut all = Vec::new();
+        loop {
+            let (first, n) = match it.run_of(16) {
+                Some(f) => (f, 16),
+                None => match it.rest_of_range(16) {
+                    Some(x) => x,
+                    None => break,
+                },
+            };
+            assert!((1..=16).contains(&n));
+            assert!(
+                ranges
+                    .iter()
+                    .any(|r| r.start <= first && first + n <= r.end),
+                "{first}+{n} leaves its range"
+            );
+            all.extend(first..first + n);
+        }
+        let want: Vec<u32> = ranges
+            .iter()
+            .flat_map(|r| r.clone())
+            .filter(|&i| i < 80)
+            .collect();
+        assert_eq!(all, want);
     }
 
     #[test]
