@@ -17,6 +17,7 @@ pub mod metrics;
 pub mod octree;
 pub mod options;
 pub mod phantom;
+pub mod pixel_rows;
 pub mod presets;
 pub mod producer;
 pub mod ray;

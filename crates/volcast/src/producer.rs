@@ -28,18 +28,18 @@ use crate::volume::Volume;
 /// [`Camera::ray_at`] then [`crate::ray::model_ray`], in the same order, so the rays are bit-identical.
 #[derive(Debug, Clone, Copy)]
 pub struct RayGen {
-    w: f64,
-    h: f64,
-    aspect: f64,
-    eye: Vec3,
-    forward: Vec3,
-    right: Vec3,
-    up: Vec3,
+    pub(crate) w: f64,
+    pub(crate) h: f64,
+    pub(crate) aspect: f64,
+    pub(crate) eye: Vec3,
+    pub(crate) forward: Vec3,
+    pub(crate) right: Vec3,
+    pub(crate) up: Vec3,
     /// Perspective: tan(fov/2); orthographic: half the view height.
-    t: f64,
-    ortho: bool,
-    inv: crate::math::Mat3,
-    vol_origin: Vec3,
+    pub(crate) t: f64,
+    pub(crate) ortho: bool,
+    pub(crate) inv: crate::math::Mat3,
+    pub(crate) vol_origin: Vec3,
 }
 
 /// The view's half extent at unit depth (perspective: tan(fov/2)) or in world units

@@ -7,6 +7,7 @@ use crate::camera::Camera;
 use crate::kernel::{KernelContext, LeafFilter};
 use crate::octree::Occupancy;
 use crate::options::{Approximation, Prop1Policy, RenderOptions};
+use crate::pixel_rows::{PixelRow, LANES};
 use crate::producer::{Frustum, Geometry};
 use crate::ray::{sample_span, RaySpan};
 use crate::refine::{BitTable, LeafHash};
@@ -247,6 +248,9 @@ impl<'a> FramePlan<'a> {
                     continue;
                 }
                 for py in y0..y1 {
+                    // Rays are set up eight pixels of the row at a time (`PixelRow`), on
+                    // the first pixel of each eight that needs one.
+                    let mut row: Option<(u32, PixelRow)> = None;
                     for px in x0..x1 {
                         let ri = ((py - tile.y0) * tile.w + (px - tile.x0)) as usize;
                         let rw = &mut work.rays[ri];
@@ -258,8 +262,15 @@ impl<'a> FramePlan<'a> {
                             continue;
                         }
                         if lazy {
-                            rw.ray = g.ray_at(px as f64 + 0.5, py as f64 + 0.5);
-                            rw.span = sample_span(g.volume, &rw.ray, dt);
+                            let start = x0 + (px - x0) / LANES as u32 * LANES as u32;
+                            if row.is_none_or(|(s, _)| s != start) {
+                                let bounds = g.volume.model_bounds();
+                                row = Some((start, PixelRow::new(&g.rays, start, py, bounds, dt)));
+                            }
+                            let r = &row.as_ref().expect("set above").1;
+                            let l = (px - start) as usize;
+                            rw.ray = r.rays[l];
+                            rw.span = r.spans[l];
                         }
                         let Some(span) = rw.span else { continue };
                         let off = match binned {
