@@ -105,45 +105,41 @@ fn row(g: &RayGen, x0: u32, y: u32, lo: Vec3, hi: Vec3, dt: f64) -> PixelRow {
         let o = g.inv * (g.eye - g.vol_origin);
         ([[o.x; LANES], [o.y; LANES], [o.z; LANES]], d)
     };
-    // `intersect_box` without its early exits: t0 only grows and t1 only shrinks, so
-    // "t0 > t1 after some axis" is "t0 > t1 after the last".
+    // `intersect_box` without its early exits (t0 only grows and t1 only shrinks, so "t0
+    // > t1 after some axis" is "t0 > t1 after the last") and without its case for a zero
+    // component d: then 1/d is infinite and the quotients are ±∞ (never a bound when o
+    // lies between the planes, an empty interval when outside) or NaN (o on a plane),
+    // which the compares below ignore as `f64::max` and `f64::min` do. Built for
+    // AVX-512, the `max`/`min` forms themselves gave wrong spans here (caught by the
+    // test below).
     let (lo, hi) = (axes(lo), axes(hi));
     let mut t0 = [0.0f64; LANES];
     let mut t1 = [f64::INFINITY; LANES];
     for i in 0..3 {
         for l in 0..LANES {
-            let (o, d) = (origin[i][l], dir[i][l]);
-            let inv = 1.0 / d;
+            let (o, inv) = (origin[i][l], 1.0 / dir[i][l]);
             let (p, q) = ((lo[i] - o) * inv, (hi[i] - o) * inv);
-            let (mut a, mut b) = if p > q { (q, p) } else { (p, q) };
-            if d == 0.0 {
-                let inside = !(o < lo[i] || o > hi[i]);
-                (a, b) = if inside {
-                    (f64::NEG_INFINITY, f64::INFINITY)
-                } else {
-                    (f64::INFINITY, f64::NEG_INFINITY)
-                };
-            }
-            // `f64::max` and `f64::min` as compares (a NaN quotient, from a subnormal d,
-            // leaves t as they do): built for AVX-512, the `max`/`min` forms gave wrong
-            // spans here (caught by the test below).
+            let (a, b) = if p > q { (q, p) } else { (p, q) };
             t0[l] = if a > t0[l] { a } else { t0[l] };
             t1[l] = if b < t1[l] { b } else { t1[l] };
         }
+    }
+    let mut steps = [0.0f64; LANES];
+    for l in 0..LANES {
+        steps[l] = (t1[l] - t0[l]) / dt;
     }
     let ray = |l: usize| Ray {
         origin: Vec3::new(origin[0][l], origin[1][l], origin[2][l]),
         dir: Vec3::new(dir[0][l], dir[1][l], dir[2][l]),
     };
     let span = |l: usize| {
-        let (a, b) = (t0[l], t1[l]);
-        if b <= a {
+        if t1[l] <= t0[l] {
             return None;
         }
-        let count = ceil_fast((b - a) / dt) as usize;
+        let count = ceil_fast(steps[l]) as usize;
         (count > 0).then_some(RaySpan {
-            t_entry: a,
-            t_exit: b,
+            t_entry: t0[l],
+            t_exit: t1[l],
             count,
         })
     };
