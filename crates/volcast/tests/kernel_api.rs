@@ -102,3 +102,63 @@ fn brick_memory_follows_the_apron_arithmetic() {
         assert!((extra as f64 / raw) < 1.25);
     }
 }
+
+/// A run of rays through `render_rays` gives exactly each ray's `render_ray` result (the
+/// shared set-up of the constants changes nothing), and pixels without work come back
+/// transparent, in order: DVR unshaded and shaded, and MIP, every voxel type and level,
+/// rays with several ranges.
+#[test]
+fn a_run_of_rays_matches_ray_by_ray() {
+    use volcast::camera::{Camera, Ray};
+    use volcast::kernel::RayResult;
+    use volcast::ray::{pixel_model_ray, sample_span, RaySpan};
+    use volcast::{Lighting, Mode, VoxelType};
+    let base = phantom::shepp_logan(20);
+    for ty in [
+        VoxelType::U8,
+        VoxelType::U16,
+        VoxelType::I16,
+        VoxelType::F32,
+    ] {
+        for (mode, shaded) in [(Mode::Dvr, false), (Mode::Dvr, true), (Mode::Mip, false)] {
+            let mut scene = Scene::new(Arc::new(convert(&base, ty)), relative_tf());
+            scene.mode = mode;
+            scene.lighting = shaded.then(Lighting::default);
+            let cam = Camera::orbit(&scene.volume, &orbit(30.0, 20.0, false), 24, 24).unwrap();
+            // Every third pixel without work; the others' samples in three ranges.
+            type Job = (Ray, RaySpan, Vec<std::ops::Range<u32>>);
+            let jobs: Vec<Option<Job>> = (0..24 * 24)
+                .map(|i| {
+                    let ray = pixel_model_ray(&scene.volume, &cam, i % 24, i / 24);
+                    let span = sample_span(&scene.volume, &ray, scene.step())?;
+                    let n = span.count as u32;
+                    let ranges = vec![0..n / 3, n / 3 + 2..n / 2, n / 2 + 1..n];
+                    (i % 3 != 0).then_some((ray, span, ranges))
+                })
+                .collect();
+            for level in available_levels() {
+                let opts = options(level, Some(0.99));
+                let ctx = KernelContext::new(&scene, &opts);
+                let mut got = Vec::new();
+                let run = jobs
+                    .iter()
+                    .map(|j| j.as_ref().map(|(r, s, g)| (r, s, g.as_slice())));
+                ctx.render_rays(run, |res| got.push(res));
+                let want: Vec<RayResult> = jobs
+                    .iter()
+                    .map(|j| match j {
+                        Some((r, s, g)) => ctx.render_ray(r, s, g, None),
+                        None => RayResult::default(),
+                    })
+                    .collect();
+                assert_eq!(
+                    got,
+                    want,
+                    "{ty:?} {mode:?} shaded {shaded} {}",
+                    level.name()
+                );
+                assert!(want.iter().any(|r| r.samples_evaluated > 0));
+            }
+        }
+    }
+}

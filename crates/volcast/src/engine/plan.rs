@@ -456,6 +456,21 @@ pub fn consume(
     c: &mut Counters,
 ) {
     out.clear();
+    // Without refining filters (and per-call timing) the rays go to the kernel as one run.
+    if plan.hash.is_none() && !cfg!(feature = "ray-cycles") {
+        let rays = work.rays.iter().map(|r| match (&r.span, r.len > 0) {
+            (Some(span), true) => Some((&r.ray, span, work.ranges_of(r))),
+            _ => None,
+        });
+        kernel.render_rays(rays, |res| {
+            c.samples_evaluated += res.samples_evaluated as u64;
+            c.samples_skipped += res.samples_skipped as u64;
+            c.samples_skipped_by_blocks += res.samples_skipped_by_blocks as u64;
+            c.rays_terminated_early += res.terminated_early as u64;
+            out.push(res.rgba);
+        });
+        return;
+    }
     for r in &work.rays {
         let (Some(span), true) = (r.span, r.len > 0) else {
             out.push([0.0; 4]);

@@ -671,19 +671,7 @@ impl<'a> KernelContext<'a> {
                 })
             }
         };
-        let dir = ray.dir;
-        let inv = self.shared.inv_spacing;
-        let dt = self.shared.dt;
-        let setup = RaySetup {
-            ray,
-            span,
-            d: [
-                (dir.x * dt * inv.x) as f32,
-                (dir.y * dt * inv.y) as f32,
-                (dir.z * dt * inv.z) as f32,
-            ],
-            to_eye: [-dir.x as f32, -dir.y as f32, -dir.z as f32],
-        };
+        let setup = self.setup(ray, span);
         let path = |ranges: &[Range<u32>]| match self.level {
             #[cfg(target_arch = "x86_64")]
             // SAFETY: the level was chosen only after the CPU reported these features.
@@ -746,6 +734,54 @@ impl<'a> KernelContext<'a> {
             rgba: modes::iso_result(self.scene, &self.tables.table, ray, span, hit, first_sample),
             samples_evaluated: evaluated,
             ..RayResult::default()
+        }
+    }
+
+    /// [`KernelContext::render_ray`] for a run of rays (`None`: a pixel without work,
+    /// whose result is transparent), without refining filters, handing the results to
+    /// `out` in order. Without clipping, in DVR and MIP on AVX-512, the rays share one
+    /// set-up of the code path's constants and views: an empty call per ray had cost
+    /// 7–12 % of a frame.
+    pub fn render_rays<'r>(
+        &self,
+        rays: impl Iterator<Item = Option<(&'r Ray, &'r RaySpan, &'r [Range<u32>])>>,
+        mut out: impl FnMut(RayResult),
+    ) {
+        #[cfg(target_arch = "x86_64")]
+        if self.level == SimdLevel::Avx512
+            && self.scene.clip.is_none()
+            && matches!(self.scene.mode, Mode::Dvr | Mode::Mip)
+        {
+            let view = self.layout().view();
+            let jobs = rays.map(|r| r.map(|(ray, span, ranges)| (self.setup(ray, span), ranges)));
+            let done =
+                |raw: Option<Raw>| out(raw.map_or_else(RayResult::default, |r| self.finish(r)));
+            // SAFETY: the level was chosen only after the CPU reported these features.
+            unsafe { avx512::render_rays(&self.shared, &view, jobs, done) };
+            return;
+        }
+        for r in rays {
+            out(match r {
+                Some((ray, span, ranges)) => self.render_ray(ray, span, ranges, None),
+                None => RayResult::default(),
+            });
+        }
+    }
+
+    /// The per-ray constants of the code paths.
+    fn setup<'r>(&self, ray: &'r Ray, span: &'r RaySpan) -> RaySetup<'r> {
+        let dir = ray.dir;
+        let inv = self.shared.inv_spacing;
+        let dt = self.shared.dt;
+        RaySetup {
+            ray,
+            span,
+            d: [
+                (dir.x * dt * inv.x) as f32,
+                (dir.y * dt * inv.y) as f32,
+                (dir.z * dt * inv.z) as f32,
+            ],
+            to_eye: [-dir.x as f32, -dir.y as f32, -dir.z as f32],
         }
     }
 
