@@ -9,3 +9,4 @@ pub mod plan;
 pub mod ray_cycles;
 pub mod reference;
 pub mod streaming;
+pub mod tile_sink;

@@ -334,6 +334,11 @@ impl<'a> FramePlan<'a> {
         )
     }
 
+    /// The tiles' side in pixels (tiles at the image's right and bottom edges are cut).
+    pub fn tile_side(&self) -> u32 {
+        self.tile_side
+    }
+
     /// Boxes the frustum scheme projected this frame (0 before any producer needed them).
     pub fn footprints(&self) -> u64 {
         self.bins.built().map_or(0, |b| b.footprints as u64)

@@ -14,6 +14,7 @@ use std::sync::mpsc::{sync_channel, Receiver, SyncSender};
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
+use super::tile_sink::TileSink;
 use crate::camera::Camera;
 use crate::engine::plan::{consume, Counters, FramePlan, Scratch};
 use crate::engine::reference::Progress;
@@ -64,12 +65,13 @@ pub fn render(
     }
     plan.geo.merge = options.merged_leaves;
     let workers = options.threads.unwrap_or_else(default_threads);
-    // Workers copy each finished tile into the frame under this lock (a few hundred
-    // nanoseconds per tile): no tile keeps a buffer of its own until the frame is done.
-    let frame = Mutex::new(Frame::new(camera.width(), camera.height()));
+    // Workers copy each finished tile straight into the frame: no tile keeps a buffer
+    // of its own until the frame is done.
+    let mut frame = Frame::new(camera.width(), camera.height());
+    let sink = TileSink::new(&mut frame, plan.tile_side());
     let report = TileReport::new(progress, plan.tiles.len() as u64);
     let done = Done {
-        frame: &frame,
+        sink: &sink,
         report: &report,
     };
     let (outs, producer_busy) = match options.pipeline {
@@ -90,9 +92,7 @@ pub fn render(
     if stopped(stop) {
         return Err(VolcastError::Cancelled);
     }
-    let frame = frame
-        .into_inner()
-        .expect("no worker panicked while copying");
+    drop(sink);
     let mut stats = Stats {
         engine: "streaming".into(),
         simd: kernel.simd_name().into(),
@@ -157,25 +157,15 @@ pub(crate) fn default_threads() -> usize {
         .unwrap_or(1)
 }
 
-fn blit(frame: &mut Frame, plan: &FramePlan, idx: usize, px: &[[f32; 4]]) {
-    let t = plan.tiles[idx];
-    let width = frame.width() as usize;
-    let pixels = frame.pixels_mut();
-    for (row, src) in px.chunks_exact(t.w as usize).enumerate() {
-        let start = (t.y0 as usize + row) * width + t.x0 as usize;
-        pixels[start..start + src.len()].copy_from_slice(src);
-    }
-}
-
 /// Where a finished tile goes: into the frame, then into the progress report.
 struct Done<'a> {
-    frame: &'a Mutex<Frame>,
+    sink: &'a TileSink<'a>,
     report: &'a TileReport<'a>,
 }
 
 impl Done<'_> {
     fn tile(&self, plan: &FramePlan, idx: usize, px: &[[f32; 4]]) {
-        blit(&mut self.frame.lock().expect("frame lock"), plan, idx, px);
+        self.sink.put(plan.tiles[idx], px);
         self.report.tile_done();
     }
 }
@@ -194,11 +184,16 @@ fn fused(
         let mut work = TileWork::default();
         let mut scratch = Scratch::default();
         let mut px = Vec::new();
-        for idx in queue.for_worker(w).take_while(|_| !stopped(stop)) {
+        let mut tiles = queue.for_worker(w).take_while(|_| !stopped(stop));
+        let mut next = tiles.next();
+        while let Some(idx) = next {
             let t0 = Instant::now();
             plan.produce(idx, &mut work, &mut scratch);
             let t1 = Instant::now();
             consume(plan, kernel, &work, &mut px, &mut out.counters);
+            // The next tile is taken before this one is copied out: taking it is a
+            // locked instruction, which would wait for the copy's stores to drain.
+            next = tiles.next();
             done.tile(plan, idx, &px);
             out.consume += t1.elapsed();
             out.produce += t1 - t0;
