@@ -86,7 +86,9 @@ impl Scratch {
                 let (a, b) = chunk[hits.trailing_zeros() as usize].depth;
                 hits &= hits - 1;
                 run = match run {
-                    Some((ra, rb)) if a <= rb => Some((ra, rb.max(b))),
+                    // A compare, not `f64::max` (depths are never NaN): its NaN handling
+                    // lengthened this loop's chain through `rb`.
+                    Some((ra, rb)) if a <= rb => Some((ra, if b > rb { b } else { rb })),
                     Some(done) => {
                         flush(ranges, done);
                         Some((a, b))
@@ -164,7 +166,6 @@ impl<'a> FramePlan<'a> {
         let tile = self.tiles[index];
         work.index = index;
         work.tile = Some(tile);
-        work.rays.clear();
         work.ranges.clear();
         work.rays_traversed = 0;
         work.frusta = 0;
@@ -175,22 +176,34 @@ impl<'a> FramePlan<'a> {
         // With the frustum scheme a ray is set up only when its subtile has work: the
         // pixels of empty subtiles (often most of a tile) stay transparent unvisited.
         let lazy = k > 1 && !g.occ.is_empty() && self.scheme == Approximation::Frustum;
-        let unset = lazy.then(|| g.ray_at(0.5, 0.5));
-        for py in tile.y0..tile.y0 + tile.h {
-            for px in tile.x0..tile.x0 + tile.w {
-                let (ray, span) = if let Some(ray) = unset {
-                    (ray, None)
-                } else {
-                    let ray = g.ray_at(px as f64 + 0.5, py as f64 + 0.5);
-                    (ray, sample_span(g.volume, &ray, dt))
-                };
-                work.rays.push(RayWork {
-                    ray,
-                    span,
-                    first: 0,
-                    len: 0,
-                    table: NO_TABLE,
-                });
+        let pixels = (tile.w * tile.h) as usize;
+        if lazy && work.rays.len() == pixels {
+            // The records of the last tile, marked "no work": a ray is set up only where
+            // its subtile needs it (rewriting whole records cost about 1 % of a frame).
+            for rw in &mut work.rays {
+                rw.span = None;
+                rw.len = 0;
+                rw.table = NO_TABLE;
+            }
+        } else {
+            work.rays.clear();
+            let unset = lazy.then(|| g.ray_at(0.5, 0.5));
+            for py in tile.y0..tile.y0 + tile.h {
+                for px in tile.x0..tile.x0 + tile.w {
+                    let (ray, span) = if let Some(ray) = unset {
+                        (ray, None)
+                    } else {
+                        let ray = g.ray_at(px as f64 + 0.5, py as f64 + 0.5);
+                        (ray, sample_span(g.volume, &ray, dt))
+                    };
+                    work.rays.push(RayWork {
+                        ray,
+                        span,
+                        first: 0,
+                        len: 0,
+                        table: NO_TABLE,
+                    });
+                }
             }
         }
         if k <= 1 || g.occ.is_empty() {
