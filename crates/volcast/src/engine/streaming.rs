@@ -186,8 +186,10 @@ fn fused(
         let mut px = Vec::new();
         let mut tiles = queue.for_worker(w).take_while(|_| !stopped(stop));
         let mut next = tiles.next();
+        // Two clock reads per tile: one tile's end is the next one's start (the clock
+        // read took 0.5 % of a frame in perf, about 70 ns a read in this guest).
+        let mut t0 = Instant::now();
         while let Some(idx) = next {
-            let t0 = Instant::now();
             plan.produce(idx, &mut work, &mut scratch);
             let t1 = Instant::now();
             consume(plan, kernel, &work, &mut px, &mut out.counters);
@@ -195,8 +197,10 @@ fn fused(
             // locked instruction, which would wait for the copy's stores to drain.
             next = tiles.next();
             done.tile(plan, idx, &px);
-            out.consume += t1.elapsed();
+            let t2 = Instant::now();
+            out.consume += t2 - t1;
             out.produce += t1 - t0;
+            t0 = t2;
             out.rays_traversed += work.rays_traversed;
             out.frusta += work.frusta;
             out.segments += work.segments;
