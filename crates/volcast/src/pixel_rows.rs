@@ -162,14 +162,7 @@ mod tests {
     #[test]
     fn rows_match_the_scalar_rays_and_spans_bit_for_bit() {
         let plain = Volume::new([9, 7, 5], VoxelData::U8(vec![0; 315].into())).unwrap();
-        let turned = plain
-            .clone()
-            .with_spacing([0.7, 1.1, 1.3])
-            .unwrap()
-            .with_origin([3.0, -2.0, 1.0])
-            .unwrap()
-            .with_direction([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.2], [0.0, 0.1, 1.0]])
-            .unwrap();
+        let turned = crate::volume::test_volumes::turned(plain.clone());
         let mut checked = [0usize; 2];
         let mut axis_parallel = 0;
         for v in [&plain, &turned] {

@@ -649,14 +649,9 @@ mod tests {
 
     #[test]
     fn ray_generator_matches_the_camera_bit_for_bit() {
-        let v = Volume::new([5, 6, 7], VoxelData::U8(vec![0; 210].into()))
-            .unwrap()
-            .with_spacing([0.7, 1.1, 1.3])
-            .unwrap()
-            .with_origin([3.0, -2.0, 1.0])
-            .unwrap()
-            .with_direction([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.2], [0.0, 0.1, 1.0]])
-            .unwrap();
+        let v = crate::volume::test_volumes::turned(
+            Volume::new([5, 6, 7], VoxelData::U8(vec![0; 210].into())).unwrap(),
+        );
         for ortho in [false, true] {
             let o = Orbit {
                 azimuth_deg: 33.0,

@@ -329,3 +329,20 @@ impl Volume {
         (hi - lo).length() * 0.5
     }
 }
+
+/// Test volumes shared by the geometry tests.
+#[cfg(test)]
+pub(crate) mod test_volumes {
+    use super::Volume;
+
+    /// `v` with anisotropic spacing, an offset origin and an oblique direction matrix:
+    /// every step from pixel to model space does something.
+    pub fn turned(v: Volume) -> Volume {
+        v.with_spacing([0.7, 1.1, 1.3])
+            .unwrap()
+            .with_origin([3.0, -2.0, 1.0])
+            .unwrap()
+            .with_direction([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.2], [0.0, 0.1, 1.0]])
+            .unwrap()
+    }
+}

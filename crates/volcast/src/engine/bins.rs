@@ -503,14 +503,9 @@ mod tests {
                 *x = 200;
             }
         }
-        let v = Volume::new([n, n, n], VoxelData::U8(d.into()))
-            .unwrap()
-            .with_spacing([0.7, 1.1, 1.3])
-            .unwrap()
-            .with_origin([3.0, -2.0, 1.0])
-            .unwrap()
-            .with_direction([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.2], [0.0, 0.1, 1.0]])
-            .unwrap();
+        let v = crate::volume::test_volumes::turned(
+            Volume::new([n, n, n], VoxelData::U8(d.into())).unwrap(),
+        );
         let tree = MinMaxOctree::build(&v, 4).unwrap();
         let leaf: Vec<bool> = tree.minmax.iter().map(|(_, hi)| hi > 0.0).collect();
         let occ = Occupancy::from_leaves(&tree, leaf);
