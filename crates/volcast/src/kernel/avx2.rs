@@ -54,6 +54,54 @@ pub(crate) unsafe fn render(
     ranges: &[Range<u32>],
     filter: Option<&Filter>,
 ) -> Raw {
+    let (geo, kind) = geo(sh, v);
+    if matches!(
+        sh.mode,
+        Mode::MinIp | Mode::Average | Mode::Isosurface { .. }
+    ) {
+        return match kind {
+            U8 => project::<U8>(sh, v, &geo, ray, ranges),
+            U16 => project::<U16>(sh, v, &geo, ray, ranges),
+            I16 => project::<I16>(sh, v, &geo, ray, ranges),
+            _ => project::<F32>(sh, v, &geo, ray, ranges),
+        };
+    }
+    match kind {
+        U8 => run::<U8>(sh, v, &geo, ray, ranges, filter),
+        U16 => run::<U16>(sh, v, &geo, ray, ranges, filter),
+        I16 => run::<I16>(sh, v, &geo, ray, ranges, filter),
+        _ => run::<F32>(sh, v, &geo, ray, ranges, filter),
+    }
+}
+
+/// DVR or MIP rays in turn (`None`: no work, no result), sharing one set-up of the
+/// vector constants: [`render`] for a run of rays without refining filters.
+///
+/// # Safety
+/// As [`render`].
+#[target_feature(enable = "avx2,fma,popcnt,bmi1")]
+pub(crate) unsafe fn render_rays<'r>(
+    sh: &Shared,
+    v: &View,
+    rays: impl Iterator<Item = Option<(RaySetup<'r>, &'r [Range<u32>])>>,
+    mut out: impl FnMut(Option<Raw>),
+) {
+    debug_assert!(matches!(sh.mode, Mode::Dvr | Mode::Mip));
+    let (geo, kind) = geo(sh, v);
+    for r in rays {
+        out(r.map(|(ray, ranges)| match kind {
+            U8 => run::<U8>(sh, v, &geo, &ray, ranges, None),
+            U16 => run::<U16>(sh, v, &geo, &ray, ranges, None),
+            I16 => run::<I16>(sh, v, &geo, &ray, ranges, None),
+            _ => run::<F32>(sh, v, &geo, &ray, ranges, None),
+        }));
+    }
+}
+
+/// The vector constants of a volume view, and its voxel type.
+#[target_feature(enable = "avx2,fma,popcnt,bmi1")]
+#[inline]
+fn geo(sh: &Shared, v: &View) -> (Geo, u8) {
     let (ptr, kind) = match v.data {
         VoxelRef::U8(d) => (d.as_ptr(), U8),
         VoxelRef::U16(d) => (d.as_ptr() as *const u8, U16),
@@ -92,23 +140,7 @@ pub(crate) unsafe fn render(
             )
         }),
     };
-    if matches!(
-        sh.mode,
-        Mode::MinIp | Mode::Average | Mode::Isosurface { .. }
-    ) {
-        return match kind {
-            U8 => project::<U8>(sh, v, &geo, ray, ranges),
-            U16 => project::<U16>(sh, v, &geo, ray, ranges),
-            I16 => project::<I16>(sh, v, &geo, ray, ranges),
-            _ => project::<F32>(sh, v, &geo, ray, ranges),
-        };
-    }
-    match kind {
-        U8 => run::<U8>(sh, v, &geo, ray, ranges, filter),
-        U16 => run::<U16>(sh, v, &geo, ray, ranges, filter),
-        I16 => run::<I16>(sh, v, &geo, ray, ranges, filter),
-        _ => run::<F32>(sh, v, &geo, ray, ranges, filter),
-    }
+    (geo, kind)
 }
 
 /// MinIP and average intensity over every sample of the ranges, eight at a time;

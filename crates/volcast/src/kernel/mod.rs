@@ -739,16 +739,16 @@ impl<'a> KernelContext<'a> {
 
     /// [`KernelContext::render_ray`] for a run of rays (`None`: a pixel without work,
     /// whose result is transparent), without refining filters, handing the results to
-    /// `out` in order. Without clipping, in DVR and MIP on AVX-512, the rays share one
-    /// set-up of the code path's constants and views: an empty call per ray had cost
-    /// 7–12 % of a frame.
+    /// `out` in order. Without clipping, in DVR and MIP on AVX-512 and AVX2, the rays
+    /// share one set-up of the code path's constants and views: an empty call per ray
+    /// had cost 7–12 % of a frame (AVX-512).
     pub fn render_rays<'r>(
         &self,
         rays: impl Iterator<Item = Option<(&'r Ray, &'r RaySpan, &'r [Range<u32>])>>,
         mut out: impl FnMut(RayResult),
     ) {
         #[cfg(target_arch = "x86_64")]
-        if self.level == SimdLevel::Avx512
+        if matches!(self.level, SimdLevel::Avx512 | SimdLevel::Avx2)
             && self.scene.clip.is_none()
             && matches!(self.scene.mode, Mode::Dvr | Mode::Mip)
         {
@@ -757,7 +757,12 @@ impl<'a> KernelContext<'a> {
             let done =
                 |raw: Option<Raw>| out(raw.map_or_else(RayResult::default, |r| self.finish(r)));
             // SAFETY: the level was chosen only after the CPU reported these features.
-            unsafe { avx512::render_rays(&self.shared, &view, jobs, done) };
+            unsafe {
+                match self.level {
+                    SimdLevel::Avx512 => avx512::render_rays(&self.shared, &view, jobs, done),
+                    _ => avx2::render_rays(&self.shared, &view, jobs, done),
+                }
+            };
             return;
         }
         for r in rays {
