@@ -15,6 +15,41 @@ const W: usize = 8;
 /// Samples ahead of the current batch whose voxels are prefetched.
 const PREFETCH_AHEAD: u32 = 4 * W as u32;
 
+/// What [`run`] composites, a parameter of its build (as on the AVX-512 path: each loop
+/// keeps only its own constants live; unshaded frames 1.01–1.05 faster).
+const FLAT: u8 = 0;
+const SHADED: u8 = 1;
+const MIP: u8 = 2;
+
+/// The compositing [`run`] is built for in this frame.
+fn compositing(sh: &Shared) -> u8 {
+    match (sh.mode == Mode::Dvr, sh.light.is_some()) {
+        (true, false) => FLAT,
+        (true, true) => SHADED,
+        _ => MIP,
+    }
+}
+
+/// `run` for a voxel type and a compositing (both known only at run time).
+macro_rules! run_for {
+    ($kind:expr, $mode:expr, $($arg:expr),*) => {
+        match ($kind, $mode) {
+            (U8, FLAT) => run::<U8, FLAT>($($arg),*),
+            (U8, SHADED) => run::<U8, SHADED>($($arg),*),
+            (U8, _) => run::<U8, MIP>($($arg),*),
+            (U16, FLAT) => run::<U16, FLAT>($($arg),*),
+            (U16, SHADED) => run::<U16, SHADED>($($arg),*),
+            (U16, _) => run::<U16, MIP>($($arg),*),
+            (I16, FLAT) => run::<I16, FLAT>($($arg),*),
+            (I16, SHADED) => run::<I16, SHADED>($($arg),*),
+            (I16, _) => run::<I16, MIP>($($arg),*),
+            (_, FLAT) => run::<F32, FLAT>($($arg),*),
+            (_, SHADED) => run::<F32, SHADED>($($arg),*),
+            (_, _) => run::<F32, MIP>($($arg),*),
+        }
+    };
+}
+
 const U8: u8 = 0;
 const U16: u8 = 1;
 const I16: u8 = 2;
@@ -66,12 +101,7 @@ pub(crate) unsafe fn render(
             _ => project::<F32>(sh, v, &geo, ray, ranges),
         };
     }
-    match kind {
-        U8 => run::<U8>(sh, v, &geo, ray, ranges, filter),
-        U16 => run::<U16>(sh, v, &geo, ray, ranges, filter),
-        I16 => run::<I16>(sh, v, &geo, ray, ranges, filter),
-        _ => run::<F32>(sh, v, &geo, ray, ranges, filter),
-    }
+    run_for!(kind, compositing(sh), sh, v, &geo, ray, ranges, filter)
 }
 
 /// DVR or MIP rays in turn (`None`: no work, no result), sharing one set-up of the
@@ -88,13 +118,9 @@ pub(crate) unsafe fn render_rays<'r>(
 ) {
     debug_assert!(matches!(sh.mode, Mode::Dvr | Mode::Mip));
     let (geo, kind) = geo(sh, v);
+    let mode = compositing(sh);
     for r in rays {
-        out(r.map(|(ray, ranges)| match kind {
-            U8 => run::<U8>(sh, v, &geo, &ray, ranges, None),
-            U16 => run::<U16>(sh, v, &geo, &ray, ranges, None),
-            I16 => run::<I16>(sh, v, &geo, &ray, ranges, None),
-            _ => run::<F32>(sh, v, &geo, &ray, ranges, None),
-        }));
+        out(r.map(|(ray, ranges)| run_for!(kind, mode, sh, v, &geo, &ray, ranges, None)));
     }
 }
 
@@ -745,7 +771,7 @@ fn hmax(x: __m256) -> f32 {
 
 #[target_feature(enable = "avx2,fma,popcnt,bmi1")]
 #[inline]
-unsafe fn run<const K: u8>(
+unsafe fn run<const K: u8, const M: u8>(
     sh: &Shared,
     v: &View,
     g: &Geo,
@@ -770,7 +796,9 @@ unsafe fn run<const K: u8>(
     let chan = [sh.chan[3].as_ptr(); 4];
     let lo = _mm256_set1_ps(sh.lo);
     let scale = _mm256_set1_ps(sh.scale);
-    let dvr = sh.mode == Mode::Dvr;
+    let dvr = M != MIP;
+    let shaded = M == SHADED;
+    debug_assert_eq!(M, compositing(sh));
     let lanes = _mm256_cvtepi32_ps(iota);
     loop {
         // Mostly the next eight samples are consecutive: no index list needed.
@@ -823,7 +851,7 @@ unsafe fn run<const K: u8>(
         let off = offset(g, m, c);
         // Shaded 8-bit linear batches read the cells' rows one voxel early: the same four
         // gathers give the value (bytes 1, 2) and half the gradient (bytes 0…3).
-        let rows = (K == U8 && dvr && sh.light.is_some() && !grad_is_slow::<K>(g, m, c))
+        let rows = (K == U8 && dvr && shaded && !grad_is_slow::<K>(g, m, c))
             .then(|| early_rows(g, m, off));
         let value = match rows {
             Some(r) => value_from_rows(r, f),
@@ -852,7 +880,7 @@ unsafe fn run<const K: u8>(
             continue;
         }
         let mut rgb = lookup_rgb(am, ti, tw, sh.rgb10.as_ptr());
-        if sh.light.is_some() {
+        if shaded {
             // Shading adds a specular term: it needs the colour itself.
             let unit = _mm256_set1_ps(1.0 / 1023.0);
             rgb = rgb.map(|x| _mm256_mul_ps(x, unit));
@@ -878,11 +906,7 @@ unsafe fn run<const K: u8>(
         }
     }
     // Unshaded colours were composited in units of 1/1023 (`lookup_rgb`).
-    let unit = if sh.light.is_some() {
-        1.0
-    } else {
-        1.0 / 1023.0
-    };
+    let unit = if shaded { 1.0 } else { 1.0 / 1023.0 };
     out.rgb = acc.map(|a| hsum(a) * unit);
     out.transmittance = _mm256_cvtss_f32(trans);
     if !dvr {
