@@ -21,6 +21,18 @@ const FLAT: u8 = 0;
 const SHADED: u8 = 1;
 const MIP: u8 = 2;
 
+/// A batch whose voxels are fetched: lanes, positions, cells, weights, offsets, the early
+/// rows (shaded 8-bit batches) and the interpolated values.
+type Fetched = (
+    __m256i,
+    [__m256; 3],
+    [__m256i; 3],
+    [__m256; 3],
+    __m256i,
+    Option<[__m256i; 4]>,
+    __m256,
+);
+
 /// The compositing [`run`] is built for in this frame.
 fn compositing(sh: &Shared) -> u8 {
     match (sh.mode == Mode::Dvr, sh.light.is_some()) {
@@ -799,63 +811,89 @@ unsafe fn run<const K: u8, const M: u8>(
     let dvr = M != MIP;
     let shaded = M == SHADED;
     debug_assert_eq!(M, compositing(sh));
+    // As on AVX-512, a batch is composited one turn after its voxels are fetched, so the
+    // next batch's gathers enter the reorder window ahead of this batch's table lookups
+    // and compositing (here 1.04–1.13 faster unshaded, 1.04–1.20 shaded).
+    let pipelined = dvr;
     let lanes = _mm256_cvtepi32_ps(iota);
+    let mut evaluated = 0u32;
+    // A batch whose voxels are fetched, composited in the next turn.
+    let mut held: Option<Fetched> = None;
     loop {
-        // Mostly the next eight samples are consecutive: no index list needed.
-        let (n, base, rel) = match it.run_of(W as u32) {
-            Some(first) => (W, first, lanes),
-            None => {
-                let n = it.fill(&mut idx);
-                if n == 0 {
-                    break;
+        // The next batch with lanes left, its voxels fetched; `None` at the ray's end.
+        let next = loop {
+            // Mostly the next eight samples are consecutive: no index list needed.
+            let (n, base, rel) = match it.run_of(W as u32) {
+                Some(first) => (W, first, lanes),
+                None => {
+                    let n = it.fill(&mut idx);
+                    if n == 0 {
+                        break None;
+                    }
+                    let rel = _mm256_cvtepi32_ps(_mm256_sub_epi32(
+                        _mm256_loadu_si256(idx.as_ptr() as *const _),
+                        _mm256_set1_epi32(idx[0] as i32),
+                    ));
+                    (n, idx[0], rel)
                 }
-                let rel = _mm256_cvtepi32_ps(_mm256_sub_epi32(
-                    _mm256_loadu_si256(idx.as_ptr() as *const _),
-                    _mm256_set1_epi32(idx[0] as i32),
-                ));
-                (n, idx[0], rel)
+            };
+            let mut m = _mm256_cmpgt_epi32(_mm256_set1_epi32(n as i32), iota);
+            let b = ray.point(sh, base);
+            let pb = [b[0] as f32, b[1] as f32, b[2] as f32];
+            if sh.prefetch {
+                if let Some(j) = it.peek(PREFETCH_AHEAD) {
+                    prefetch(g, v, ray, pb, base, j);
+                }
             }
+            let p = [0, 1, 2].map(|a| _mm256_fmadd_ps(rel, d[a], _mm256_set1_ps(pb[a])));
+            let (cx, fx) = cell(p[0], g.top[0], g.cmax[0]);
+            let (cy, fy) = cell(p[1], g.top[1], g.cmax[1]);
+            let (cz, fz) = cell(p[2], g.top[2], g.cmax[2]);
+            let c = [cx, cy, cz];
+            let f = [fx, fy, fz];
+            if let Some(fl) = filter {
+                let keep = filter_keep(fl, m, c);
+                let kept = bits(keep).count_ones();
+                out.skipped += n as u32 - kept;
+                m = keep;
+                if kept == 0 {
+                    continue;
+                }
+            }
+            if let Some(bm) = g.blocks {
+                let keep = block_keep(m, c, bm);
+                out.block_skipped += bits(m).count_ones() - bits(keep).count_ones();
+                m = keep;
+                if bits(m) == 0 {
+                    continue;
+                }
+            }
+            evaluated += bits(m).count_ones();
+            let off = offset(g, m, c);
+            // Shaded 8-bit linear batches read the cells' rows one voxel early: the same four
+            // gathers give the value (bytes 1, 2) and half the gradient (bytes 0…3).
+            let rows = (K == U8 && dvr && shaded && !grad_is_slow::<K>(g, m, c))
+                .then(|| early_rows(g, m, off));
+            let value = match rows {
+                Some(r) => value_from_rows(r, f),
+                None => trilinear::<K>(g, v, m, off, f),
+            };
+            break Some((m, p, c, f, off, rows, value));
         };
-        let mut m = _mm256_cmpgt_epi32(_mm256_set1_epi32(n as i32), iota);
-        let b = ray.point(sh, base);
-        let pb = [b[0] as f32, b[1] as f32, b[2] as f32];
-        if sh.prefetch {
-            if let Some(j) = it.peek(PREFETCH_AHEAD) {
-                prefetch(g, v, ray, pb, base, j);
+        let (m, p, c, f, off, rows, value) = if pipelined {
+            let cur = held.take();
+            held = next;
+            match cur {
+                Some(x) => x,
+                // The first turn only fetches.
+                None if held.is_some() => continue,
+                None => break,
             }
-        }
-        let p = [0, 1, 2].map(|a| _mm256_fmadd_ps(rel, d[a], _mm256_set1_ps(pb[a])));
-        let (cx, fx) = cell(p[0], g.top[0], g.cmax[0]);
-        let (cy, fy) = cell(p[1], g.top[1], g.cmax[1]);
-        let (cz, fz) = cell(p[2], g.top[2], g.cmax[2]);
-        let c = [cx, cy, cz];
-        let f = [fx, fy, fz];
-        if let Some(fl) = filter {
-            let keep = filter_keep(fl, m, c);
-            let kept = bits(keep).count_ones();
-            out.skipped += n as u32 - kept;
-            m = keep;
-            if kept == 0 {
-                continue;
+        } else {
+            match next {
+                Some(x) => x,
+                None => break,
             }
-        }
-        if let Some(bm) = g.blocks {
-            let keep = block_keep(m, c, bm);
-            out.block_skipped += bits(m).count_ones() - bits(keep).count_ones();
-            m = keep;
-            if bits(m) == 0 {
-                continue;
-            }
-        }
-        out.evaluated += bits(m).count_ones();
-        let off = offset(g, m, c);
-        // Shaded 8-bit linear batches read the cells' rows one voxel early: the same four
-        // gathers give the value (bytes 1, 2) and half the gradient (bytes 0…3).
-        let rows = (K == U8 && dvr && shaded && !grad_is_slow::<K>(g, m, c))
-            .then(|| early_rows(g, m, off));
-        let value = match rows {
-            Some(r) => value_from_rows(r, f),
-            None => trilinear::<K>(g, v, m, off, f),
         };
         if !dvr {
             best = _mm256_blendv_ps(best, _mm256_max_ps(value, best), _mm256_castsi256_ps(m));
@@ -904,6 +942,11 @@ unsafe fn run<const K: u8, const M: u8>(
                 break;
             }
         }
+    }
+    out.evaluated += evaluated;
+    if pipelined && out.terminated {
+        // Fetched but never composited.
+        out.evaluated -= held.map_or(0, |h| bits(h.0).count_ones());
     }
     // Unshaded colours were composited in units of 1/1023 (`lookup_rgb`).
     let unit = if shaded { 1.0 } else { 1.0 / 1023.0 };
