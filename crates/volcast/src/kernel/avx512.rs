@@ -829,8 +829,12 @@ unsafe fn run<const K: u8, const M: u8>(
         U16 | I16 => 2,
         _ => 4,
     };
-    // With the block mask, batches thinned out by it are packed into full ones before
-    // any voxel is fetched: the positions of the surviving lanes wait in `pending`.
+    // MIP packs the batches the block mask thins out (and the short ends of ranges) into
+    // full ones before any voxel is fetched: the positions of the surviving lanes wait in
+    // `pending`. With the gathers a batch ahead (DVR) packing no longer pays — foot 1.04–1.08
+    // and fuel 1.03–1.05 faster without it, the others and shaded frames 0.98–1.03 — so
+    // DVR fetches partial batches as they come.
+    let pack = M == MIP;
     let mut pending = Pending {
         p: [[0.0; 2 * W]; 3],
         len: 0,
@@ -904,7 +908,7 @@ unsafe fn run<const K: u8, const M: u8>(
             if m == 0 {
                 continue;
             }
-            if pending.len == 0 && m == 0xFFFF {
+            if pending.len == 0 && (m == 0xFFFF || !pack) {
                 break (m, Some(p), Some(c));
             }
             let at = pending.len;
