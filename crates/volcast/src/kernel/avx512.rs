@@ -9,6 +9,7 @@
 use std::arch::x86_64::*;
 use std::ops::Range;
 
+use super::builds::{compositing, F32, FLAT, I16, MIP, SHADED, U16, U8};
 use super::layout::{View, VoxelRef};
 use super::scalar;
 use super::{Filter, Indices, Raw, RaySetup, Shared};
@@ -19,46 +20,6 @@ use crate::transfer::LUT_SIZE;
 const W: usize = 16;
 /// Samples ahead of the current batch whose voxels are prefetched.
 const PREFETCH_AHEAD: u32 = 2 * W as u32;
-
-/// What [`run`] composites, a parameter of its build so that each loop keeps only its
-/// own constants in registers (one loop for all three: 2–8 % slower unshaded frames).
-const FLAT: u8 = 0;
-const SHADED: u8 = 1;
-const MIP: u8 = 2;
-
-/// The compositing [`run`] is built for in this frame.
-fn compositing(sh: &Shared) -> u8 {
-    match (sh.mode == Mode::Dvr, sh.light.is_some()) {
-        (true, false) => FLAT,
-        (true, true) => SHADED,
-        _ => MIP,
-    }
-}
-
-/// `run` for a voxel type and a compositing (both known only at run time).
-macro_rules! run_for {
-    ($kind:expr, $mode:expr, $($arg:expr),*) => {
-        match ($kind, $mode) {
-            (U8, FLAT) => run::<U8, FLAT>($($arg),*),
-            (U8, SHADED) => run::<U8, SHADED>($($arg),*),
-            (U8, _) => run::<U8, MIP>($($arg),*),
-            (U16, FLAT) => run::<U16, FLAT>($($arg),*),
-            (U16, SHADED) => run::<U16, SHADED>($($arg),*),
-            (U16, _) => run::<U16, MIP>($($arg),*),
-            (I16, FLAT) => run::<I16, FLAT>($($arg),*),
-            (I16, SHADED) => run::<I16, SHADED>($($arg),*),
-            (I16, _) => run::<I16, MIP>($($arg),*),
-            (_, FLAT) => run::<F32, FLAT>($($arg),*),
-            (_, SHADED) => run::<F32, SHADED>($($arg),*),
-            (_, _) => run::<F32, MIP>($($arg),*),
-        }
-    };
-}
-
-const U8: u8 = 0;
-const U16: u8 = 1;
-const I16: u8 = 2;
-const F32: u8 = 3;
 
 /// Vector constants of one volume view.
 struct Geo {
@@ -80,52 +41,7 @@ struct Geo {
     blocks: Option<(*const u32, __m512i, __m512i)>,
 }
 
-/// Renders one ray.
-///
-/// # Safety
-/// The CPU must support AVX-512F, AVX2, FMA, POPCNT and BMI1.
-#[target_feature(enable = "avx512f,avx2,fma,popcnt,bmi1")]
-pub(crate) unsafe fn render(
-    sh: &Shared,
-    v: &View,
-    ray: &RaySetup,
-    ranges: &[Range<u32>],
-    filter: Option<&Filter>,
-) -> Raw {
-    let (geo, kind) = geo(sh, v);
-    if matches!(
-        sh.mode,
-        Mode::MinIp | Mode::Average | Mode::Isosurface { .. }
-    ) {
-        return match kind {
-            U8 => project::<U8>(sh, v, &geo, ray, ranges),
-            U16 => project::<U16>(sh, v, &geo, ray, ranges),
-            I16 => project::<I16>(sh, v, &geo, ray, ranges),
-            _ => project::<F32>(sh, v, &geo, ray, ranges),
-        };
-    }
-    run_for!(kind, compositing(sh), sh, v, &geo, ray, ranges, filter)
-}
-
-/// DVR or MIP rays in turn (`None`: no work, no result), sharing one set-up of the
-/// vector constants: [`render`] for a run of rays without refining filters.
-///
-/// # Safety
-/// As [`render`].
-#[target_feature(enable = "avx512f,avx2,fma,popcnt,bmi1")]
-pub(crate) unsafe fn render_rays<'r>(
-    sh: &Shared,
-    v: &View,
-    rays: impl Iterator<Item = Option<(RaySetup<'r>, &'r [Range<u32>])>>,
-    mut out: impl FnMut(Option<Raw>),
-) {
-    debug_assert!(matches!(sh.mode, Mode::Dvr | Mode::Mip));
-    let (geo, kind) = geo(sh, v);
-    let mode = compositing(sh);
-    for r in rays {
-        out(r.map(|(ray, ranges)| run_for!(kind, mode, sh, v, &geo, &ray, ranges, None)));
-    }
-}
+entry_points!("avx512f,avx2,fma,popcnt,bmi1");
 
 /// The vector constants of a volume view, and its voxel type.
 #[target_feature(enable = "avx512f,avx2,fma,popcnt,bmi1")]

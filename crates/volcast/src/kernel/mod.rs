@@ -27,6 +27,9 @@ use crate::shading::MIN_GRADIENT;
 use crate::transfer::LUT_SIZE;
 
 #[cfg(target_arch = "x86_64")]
+#[macro_use]
+mod builds;
+#[cfg(target_arch = "x86_64")]
 mod avx2;
 #[cfg(target_arch = "x86_64")]
 mod avx512;
