@@ -112,7 +112,7 @@ fn a_run_of_rays_matches_ray_by_ray() {
     use volcast::camera::{Camera, Ray};
     use volcast::kernel::RayResult;
     use volcast::ray::{pixel_model_ray, sample_span, RaySpan};
-    use volcast::{Lighting, Mode, VoxelType};
+    use volcast::{Mode, VoxelType};
     let base = phantom::shepp_logan(20);
     for ty in [
         VoxelType::U8,
@@ -121,9 +121,7 @@ fn a_run_of_rays_matches_ray_by_ray() {
         VoxelType::F32,
     ] {
         for (mode, shaded) in [(Mode::Dvr, false), (Mode::Dvr, true), (Mode::Mip, false)] {
-            let mut scene = Scene::new(Arc::new(convert(&base, ty)), relative_tf());
-            scene.mode = mode;
-            scene.lighting = shaded.then(Lighting::default);
+            let scene = scene(convert(&base, ty), mode, shaded);
             let cam = Camera::orbit(&scene.volume, &orbit(30.0, 20.0, false), 24, 24).unwrap();
             // Every third pixel without work; the others' samples in three ranges.
             type Job = (Ray, RaySpan, Vec<std::ops::Range<u32>>);

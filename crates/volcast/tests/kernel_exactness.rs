@@ -33,13 +33,6 @@ fn check(scene: &Scene, camera: &Camera, layouts: &[VolumeLayout], what: &str) {
     }
 }
 
-fn scene(volume: Volume, mode: Mode, shaded: bool) -> Scene {
-    let mut s = Scene::new(Arc::new(volume), relative_tf());
-    s.mode = mode;
-    s.lighting = shaded.then(Lighting::default);
-    s
-}
-
 #[test]
 fn every_voxel_type_layout_and_level_matches_the_reference() {
     let base = phantom::shepp_logan(20);

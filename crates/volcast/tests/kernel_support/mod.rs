@@ -54,6 +54,14 @@ pub fn convert(v: &Volume, to: VoxelType) -> Volume {
         .unwrap()
 }
 
+/// A scene of `volume` with [`relative_tf`] in `mode`, shaded or not.
+pub fn scene(volume: Volume, mode: volcast::Mode, shaded: bool) -> Scene {
+    let mut s = Scene::new(Arc::new(volume), relative_tf());
+    s.mode = mode;
+    s.lighting = shaded.then(volcast::Lighting::default);
+    s
+}
+
 pub fn orbit(az: f64, el: f64, ortho: bool) -> Orbit {
     Orbit {
         azimuth_deg: az,
