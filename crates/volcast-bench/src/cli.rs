@@ -240,6 +240,10 @@ pub struct PeersArgs {
     /// Threads for every renderer.
     #[arg(long, default_value_t = 2)]
     pub threads: usize,
+    /// volcast's volume layout: linear (the default: no copy) or bricked (a copy of the
+    /// volume in 32³ bricks on huge pages).
+    #[arg(long, default_value = "linear", value_name = "linear|bricked")]
+    pub layout: String,
     #[arg(long)]
     pub datasets: Option<String>,
     #[arg(long, default_value = "target/volcast-bench/peers")]
@@ -271,6 +275,11 @@ fn run_peers(a: PeersArgs) -> Result<i32> {
         bail!("--threads {} must be between 1 and 1024", a.threads);
     }
     c.threads = Some(a.threads);
+    c.bricked = match a.layout.as_str() {
+        "linear" => false,
+        "bricked" => true,
+        v => bail!("--layout '{v}' must be linear or bricked"),
+    };
     if let Some(d) = a.datasets {
         c.only = csv(&d, "--datasets", |s| Some(s.to_string()))?;
     }

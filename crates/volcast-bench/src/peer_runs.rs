@@ -179,6 +179,7 @@ mod tests {
             seed: 1,
             repeats: 1,
             threads: Some(2),
+            layout: "linear".into(),
             vtk: None,
             settings,
             charts: vec![],

@@ -68,6 +68,8 @@ pub struct PeersConfig {
     /// VTK mappers: "fixed", "gpu".
     pub mappers: Vec<String>,
     pub threads: Option<usize>,
+    /// volcast's engines on the bricked layout instead of the linear one.
+    pub bricked: bool,
     pub only: Vec<String>,
     pub out_dir: PathBuf,
     pub charts: bool,
@@ -86,6 +88,7 @@ impl PeersConfig {
             script: None,
             mappers: vec!["fixed".into(), "gpu".into()],
             threads: Some(2),
+            bricked: false,
             only: vec![],
             out_dir,
             charts: true,
@@ -260,6 +263,8 @@ pub struct PeersReport {
     pub seed: u64,
     pub repeats: usize,
     pub threads: Option<usize>,
+    /// volcast's volume layout: "linear" or "bricked-32".
+    pub layout: String,
     pub vtk: Option<Value>,
     pub settings: Vec<PeerSettingReport>,
     pub charts: Vec<String>,
@@ -410,6 +415,7 @@ pub fn run(config: &PeersConfig, progress: &mut dyn FnMut(&str)) -> Result<Peers
             let opts = |e: EngineKind| RenderOptions {
                 engine: e,
                 threads: Some(threads),
+                bricked: config.bricked,
                 ..RenderOptions::default()
             };
             let mut slots = [
@@ -630,6 +636,10 @@ pub fn run(config: &PeersConfig, progress: &mut dyn FnMut(&str)) -> Result<Peers
         seed: config.seed,
         repeats: config.repeats,
         threads: Some(threads),
+        layout: match config.bricked {
+            true => format!("bricked-{}", RenderOptions::default().brick_size),
+            false => "linear".into(),
+        },
         vtk: vtk_info,
         settings,
         charts: vec![],
@@ -653,7 +663,8 @@ pub fn markdown(r: &PeersReport) -> String {
     let _ =
         writeln!(
         s,
-        "`{}` — {} — CPU: {} ({} logical CPUs), {} threads for every renderer. {} seeded views \
+        "`{}` — {} — CPU: {} ({} logical CPUs), {} threads for every renderer, volcast's volume \
+         layout {}. {} seeded views \
          (seed {}), {} timed frames per view and renderer, each after a warm frame of the same \
          renderer (VTK timings include a pixel read-back); renderers alternate frame by frame. PSNR of each image \
          against volcast's reference image of the same view, over black.\n",
@@ -662,6 +673,7 @@ pub fn markdown(r: &PeersReport) -> String {
         r.machine.cpu_model,
         r.machine.logical_cpus,
         r.threads.map(|t| t.to_string()).unwrap_or_else(|| "all".into()),
+        r.layout,
         r.views,
         r.seed,
         r.repeats

@@ -208,6 +208,9 @@ pub struct EngineArgs {
     /// Brick side in voxels.
     #[arg(long)]
     pub brick_size: Option<usize>,
+    /// The bricked copy on transparent huge pages (Linux): on or off.
+    #[arg(long, value_name = "on|off")]
+    pub huge_pages: Option<String>,
     /// Software prefetch of upcoming bricks: on or off.
     #[arg(long, value_name = "on|off")]
     pub prefetch: Option<String>,
@@ -297,6 +300,9 @@ impl EngineArgs {
                 "linear" => false,
                 _ => bail!("--layout '{v}' must be bricked or linear"),
             };
+        }
+        if let Some(v) = &self.huge_pages {
+            o.huge_pages = on_off("--huge-pages", v)?;
         }
         if let Some(v) = self.brick_size {
             o.brick_size = v;

@@ -50,6 +50,11 @@ fn shrink(v: &Volume, f: usize) -> Volume {
     Volume::new(n, VoxelData::U8(out.into())).unwrap()
 }
 
+/// The same voxels in a new allocation (on 4 KB pages until a layout moves them).
+fn fresh_copy(v: &Volume) -> Volume {
+    Volume::new(v.dims(), v.data().clone()).unwrap()
+}
+
 /// Trilinear upsampling of a u8 volume to `n³` (the paper enlarges fuel to 256³).
 fn enlarge(v: &Volume, n: usize) -> Volume {
     let VoxelData::U8(d) = v.data() else {
@@ -341,6 +346,28 @@ fn configs(threads: usize) -> Vec<(&'static str, RenderOptions)> {
             }),
         ),
         (
+            "stream-nohuge",
+            s(RenderOptions {
+                huge_pages: false,
+                ..base.clone()
+            }),
+        ),
+        (
+            "stream-bricked",
+            s(RenderOptions {
+                bricked: true,
+                ..base.clone()
+            }),
+        ),
+        (
+            "stream-bricked-nohuge",
+            s(RenderOptions {
+                bricked: true,
+                huge_pages: false,
+                ..base.clone()
+            }),
+        ),
+        (
             "stream-noboxes",
             s(RenderOptions {
                 leaf_boxes: false,
@@ -584,11 +611,14 @@ fn ab(sets: &[(&str, Arc<Volume>)], views: usize, names: [&str; 2], opts: [Rende
         names[0], names[1]
     );
     for (tf, v) in sets {
-        let scene = scene_for(v, tf);
+        // `AB_COPY=1`: arm B renders its own copy of the volume, so what one arm does to
+        // the volume's pages (huge pages move them in place) cannot reach the other.
+        let copy = std::env::var_os("AB_COPY").map(|_| Arc::new(fresh_copy(v)));
+        let scenes = [scene_for(v, tf), scene_for(copy.as_ref().unwrap_or(v), tf)];
         let mut renderers = [Renderer::new(), Renderer::new()];
         let warm = Camera::orbit(v, &Orbit::default(), side(), side()).unwrap();
         for i in 0..2 {
-            renderers[i].render(&scene, &warm, &opts[i]).unwrap();
+            renderers[i].render(&scenes[i], &warm, &opts[i]).unwrap();
         }
         let mut times = [Vec::new(), Vec::new()];
         let mut ratios = Vec::new();
@@ -600,7 +630,7 @@ fn ab(sets: &[(&str, Arc<Volume>)], views: usize, names: [&str; 2], opts: [Rende
             for _ in 0..3 {
                 for i in 0..2 {
                     let t = Instant::now();
-                    let (_, st) = renderers[i].render(&scene, &cam, &opts[i]).unwrap();
+                    let (_, st) = renderers[i].render(&scenes[i], &cam, &opts[i]).unwrap();
                     per[i].push(t.elapsed().as_secs_f64() * 1e3);
                     evaluated[i] += st.samples_evaluated;
                 }

@@ -156,6 +156,9 @@ pub struct RenderOptions {
     /// The frustum scheme projects a 2³ group of occupied, whole leaves as one box
     /// (producer.rs): the same rays meet it, with an eighth of the footprints.
     pub merged_leaves: bool,
+    /// The bricked copy (`bricked`) allocated on transparent huge pages (Linux;
+    /// kernel/huge_pages.rs). The linear layout reads the volume's own pages as they are.
+    pub huge_pages: bool,
 }
 
 impl Default for RenderOptions {
@@ -193,6 +196,7 @@ impl Default for RenderOptions {
             sub_blocks: true,
             leaf_boxes: true,
             merged_leaves: true,
+            huge_pages: true,
         }
     }
 }

@@ -237,7 +237,11 @@ impl Renderer {
         options: &RenderOptions,
     ) -> Result<Arc<VolumeLayout>, VolcastError> {
         if let Some((b, s, l)) = &self.layout {
-            if *b == options.bricked && (!b || *s == options.brick_size) && l.is_for(volume) {
+            if *b == options.bricked
+                && (!b || *s == options.brick_size)
+                && l.huge_pages() == options.huge_pages
+                && l.is_for(volume)
+            {
                 return Ok(l.clone());
             }
         }

@@ -34,6 +34,7 @@ mod avx2;
 #[cfg(target_arch = "x86_64")]
 mod avx512;
 pub mod blocks;
+pub mod huge_pages;
 pub mod layout;
 mod modes;
 mod scalar;
