@@ -59,6 +59,7 @@ def test_defaults_match_cli_defaults(cli, tmp_path):
         (dict(sub_blocks=False, leaf_boxes=False), ["--sub-blocks", "off", "--leaf-boxes", "off"]),
         (dict(merged_leaves=False), ["--merged-leaves", "off"]),
         (dict(layout="bricked", huge_pages=False), ["--layout", "bricked", "--huge-pages", "off"]),
+        (dict(block_trust=False), ["--block-trust", "off"]),
     ],
 )
 def test_options_match_cli(cli, tmp_path, kwargs, flags):

@@ -234,7 +234,7 @@ def render(
     ``engine`` is "reference", "conventional" or "streaming" (default
     ``DEFAULT_ENGINE``); ``threads`` defaults to every core. Engine options, named as the
     CLI's flags: early_termination (float in (0, 1], or None / False / "off"),
-    tile_size, k, refine, block_mask, sub_blocks, leaf_boxes, merged_leaves, hash_bits, hash_seed, leaf_size, layout ("bricked" / "linear")
+    tile_size, k, refine, block_mask, block_trust, sub_blocks, leaf_boxes, merged_leaves, hash_bits, hash_seed, leaf_size, layout ("bricked" / "linear")
     or bricked (bool), brick_size, huge_pages, prefetch, assignment ("static" / "dynamic"),
     pipeline ("split" / "fused"), producers, simd ("auto" / "scalar" / "avx2" /
     "avx512"), emptiness ("opacity", "raw:N" or an int N).

@@ -208,6 +208,9 @@ pub struct EngineArgs {
     /// Brick side in voxels.
     #[arg(long)]
     pub brick_size: Option<usize>,
+    /// DVR batches right after one the block mask kept whole skip its test: on or off.
+    #[arg(long, value_name = "on|off")]
+    pub block_trust: Option<String>,
     /// The bricked copy on transparent huge pages (Linux): on or off.
     #[arg(long, value_name = "on|off")]
     pub huge_pages: Option<String>,
@@ -300,6 +303,9 @@ impl EngineArgs {
                 "linear" => false,
                 _ => bail!("--layout '{v}' must be bricked or linear"),
             };
+        }
+        if let Some(v) = &self.block_trust {
+            o.block_trust = on_off("--block-trust", v)?;
         }
         if let Some(v) = &self.huge_pages {
             o.huge_pages = on_off("--huge-pages", v)?;

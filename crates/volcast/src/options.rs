@@ -159,6 +159,10 @@ pub struct RenderOptions {
     /// The bricked copy (`bricked`) allocated on transparent huge pages (Linux;
     /// kernel/huge_pages.rs). The linear layout reads the volume's own pages as they are.
     pub huge_pages: bool,
+    /// DVR batches right after one the block mask kept whole skip its test (AVX-512 and
+    /// AVX2; kernel/blocks.rs `TRUSTED_AFTER_FULL`): exact, 1–6 % faster frames, a few
+    /// more samples evaluated.
+    pub block_trust: bool,
 }
 
 impl Default for RenderOptions {
@@ -197,6 +201,7 @@ impl Default for RenderOptions {
             leaf_boxes: true,
             merged_leaves: true,
             huge_pages: true,
+            block_trust: true,
         }
     }
 }

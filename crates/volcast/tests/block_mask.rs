@@ -126,10 +126,13 @@ fn same_samples(
                     ..Orbit::default()
                 };
                 let cam = Camera::orbit(volume, &orbit, 64, 48).unwrap();
+                // Every batch tested: which batches skip the test depends on where
+                // batches start, and so on the ranges these options change.
                 let with = RenderOptions {
                     simd: choice(level),
                     threads: Some(2),
                     early_termination: None,
+                    block_trust: false,
                     ..base.clone()
                 };
                 let without = other(&with);
@@ -211,5 +214,60 @@ fn merged_leaves_keep_every_evaluated_sample() {
             f[1] * 10 < f[0] * 9,
             "{level}: merging projected nearly as many boxes: {f:?}"
         );
+    }
+}
+
+/// `RenderOptions::block_trust`: a DVR batch right after one the mask kept whole skips the
+/// mask's test. It only evaluates samples the mask would have dropped (transparent), so
+/// the frames agree to rounding, at least as many samples are evaluated, fewer are
+/// dropped — and on the SIMD paths some batches do skip the test. MIP tests every batch.
+#[test]
+fn trusted_batches_change_no_pixel() {
+    let volume = Arc::new(shepp_logan(96));
+    for level in available_levels() {
+        let mut extra = 0u64;
+        for mode in [Mode::Dvr, Mode::Mip] {
+            let mut scene = Scene::new(volume.clone(), preset("shepp-logan").unwrap());
+            scene.mode = mode;
+            for (i, az) in [0.0, 37.0, 115.0, 250.0].into_iter().enumerate() {
+                let orbit = Orbit {
+                    azimuth_deg: az,
+                    elevation_deg: 25.0 - 20.0 * i as f64,
+                    orthographic: i == 2,
+                    ..Orbit::default()
+                };
+                let cam = Camera::orbit(&volume, &orbit, 64, 48).unwrap();
+                let opts = |trust: bool| RenderOptions {
+                    simd: choice(level),
+                    threads: Some(2),
+                    early_termination: None,
+                    block_trust: trust,
+                    ..RenderOptions::default()
+                };
+                let what = format!("{level:?} {mode:?} view {i}");
+                let (a, sa) = Renderer::new().render(&scene, &cam, &opts(true)).unwrap();
+                let (b, sb) = Renderer::new().render(&scene, &cam, &opts(false)).unwrap();
+                // Every sample is handed to the kernel either way.
+                assert_eq!(
+                    sa.samples_evaluated + sa.samples_skipped_by_blocks,
+                    sb.samples_evaluated + sb.samples_skipped_by_blocks,
+                    "{what}"
+                );
+                assert!(sa.samples_evaluated >= sb.samples_evaluated, "{what}");
+                if mode == Mode::Mip {
+                    assert_eq!(sa.samples_evaluated, sb.samples_evaluated, "{what}");
+                }
+                extra += sa.samples_evaluated - sb.samples_evaluated;
+                for (p, q) in a.pixels().iter().zip(b.pixels()) {
+                    for c in 0..4 {
+                        assert!((p[c] - q[c]).abs() <= 1e-4, "{what}: {p:?} vs {q:?}");
+                    }
+                }
+            }
+        }
+        match level {
+            SimdLevel::Scalar => assert_eq!(extra, 0, "the scalar path tests every batch"),
+            _ => assert!(extra > 0, "{level:?}: no batch skipped the mask's test"),
+        }
     }
 }

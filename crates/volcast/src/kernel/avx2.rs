@@ -733,6 +733,9 @@ unsafe fn run<const K: u8, const M: u8>(
     let pipelined = dvr;
     let lanes = _mm256_cvtepi32_ps(iota);
     let mut evaluated = 0u32;
+    // Batches after one the block mask kept whole skip its test (`blocks::TRUSTED_AFTER_FULL`).
+    let trust_after_full: u32 = if dvr { sh.trust_after_full } else { 0 };
+    let mut trusted = 0u32;
     // A batch whose voxels are fetched, composited in the next turn.
     let mut held: Option<Fetched> = None;
     loop {
@@ -777,11 +780,19 @@ unsafe fn run<const K: u8, const M: u8>(
                 }
             }
             if let Some(bm) = g.blocks {
-                let keep = block_keep(m, c, bm);
-                out.block_skipped += bits(m).count_ones() - bits(keep).count_ones();
-                m = keep;
-                if bits(m) == 0 {
-                    continue;
+                if trusted > 0 {
+                    trusted -= 1;
+                } else {
+                    let keep = block_keep(m, c, bm);
+                    let kept = bits(keep).count_ones();
+                    out.block_skipped += bits(m).count_ones() - kept;
+                    if kept == W as u32 {
+                        trusted = trust_after_full;
+                    }
+                    m = keep;
+                    if kept == 0 {
+                        continue;
+                    }
                 }
             }
             evaluated += bits(m).count_ones();

@@ -757,6 +757,9 @@ unsafe fn run<const K: u8, const M: u8>(
     };
     let mut exhausted = false;
     let mut evaluated = 0u32;
+    // Batches after one the block mask kept whole skip its test (`blocks::TRUSTED_AFTER_FULL`).
+    let trust_after_full: u32 = if dvr { sh.trust_after_full } else { 0 };
+    let mut trusted = 0u32;
     // A batch whose voxels are fetched, composited in the next turn.
     let mut held: Option<Fetched> = None;
     let iota = _mm512_setr_ps(
@@ -817,9 +820,16 @@ unsafe fn run<const K: u8, const M: u8>(
                 m = keep;
             }
             if let Some(bm) = g.blocks {
-                let keep = block_keep(m, c, bm);
-                out.block_skipped += m.count_ones() - keep.count_ones();
-                m = keep;
+                if trusted > 0 {
+                    trusted -= 1;
+                } else {
+                    let keep = block_keep(m, c, bm);
+                    out.block_skipped += m.count_ones() - keep.count_ones();
+                    if keep == m && m == 0xFFFF {
+                        trusted = trust_after_full;
+                    }
+                    m = keep;
+                }
             }
             if m == 0 {
                 continue;

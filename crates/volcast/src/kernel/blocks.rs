@@ -4,7 +4,8 @@
 //! Why: the producer streams whole octree leaves (8³), which is coarse for thin
 //! structures — in the aneurism only about 5 % of the samples inside occupied leaves have
 //! non-zero opacity. Every code path tests a batch's cells against this mask before it
-//! fetches any voxel and drops the lanes in empty sub-blocks. Exact for the octree's
+//! fetches any voxel and drops the lanes in empty sub-blocks (in DVR on the SIMD paths,
+//! a batch right after one the mask kept whole skips the test: [`TRUSTED_AFTER_FULL`]). Exact for the octree's
 //! reason: a region's min–max includes its one-voxel apron, so a sample in an empty one
 //! classifies to zero opacity (or cannot change a MIP/MinIP).
 //!
@@ -19,6 +20,15 @@ use crate::volume::{Volume, VoxelData};
 pub const BLOCK_SHIFT: u32 = 2;
 /// Side of a block in cells.
 pub const BLOCK_SIZE: usize = 1 << BLOCK_SHIFT;
+/// DVR batches that follow one the block mask kept whole skip the mask's test (its
+/// gather and a dozen vector operations), so dense regions pay for it on every other
+/// batch only (the AVX-512 and AVX2 paths; `RenderOptions::block_trust`). Exact either way: a sample the mask would drop classifies to zero
+/// opacity. Measured (session 12, AVX-512, 8 views, old ÷ new): unshaded 1.030–1.044 /
+/// 1.007–1.020 / 1.020–1.028 / 1.014–1.062 on foot / aneurism / engine / fuel, shaded
+/// 1.030 / 1.005 / 1.040 / 1.024, AVX2 unshaded 1.031 / 1.005 / 1.010 / 1.005, with 1–5 %
+/// more samples evaluated. Two batches: 1.067 / 0.990 / 1.007 / 1.061, so one it is.
+pub const TRUSTED_AFTER_FULL: u32 = 1;
+
 /// Most kept 4³ blocks whose sub-blocks [`BlockMask::refine`] tests (≈ 0.35 s of work on
 /// this 2-core machine; a 256³ paper set keeps at most 130 k).
 pub const REFINE_MAX_BLOCKS: usize = 1 << 21;

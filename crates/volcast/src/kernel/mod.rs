@@ -167,6 +167,9 @@ pub(crate) struct Shared {
     /// Stop once the transmittance falls to this (`1 − threshold`).
     pub t_min: Option<f32>,
     pub prefetch: bool,
+    /// DVR batches after one the block mask kept whole that skip its test
+    /// ([`blocks::TRUSTED_AFTER_FULL`], or 0 with `RenderOptions::block_trust` off).
+    pub trust_after_full: u32,
     /// `1 / (2 · spacing)` per axis: central differences to model units.
     pub grad_scale: [f32; 3],
     pub inv_spacing: crate::math::Vec3,
@@ -523,6 +526,11 @@ impl<'a> KernelContext<'a> {
             light: tables.light.clone(),
             t_min: options.early_termination.map(|t| (1.0 - t) as f32),
             prefetch: options.prefetch,
+            trust_after_full: if options.block_trust {
+                blocks::TRUSTED_AFTER_FULL
+            } else {
+                0
+            },
             grad_scale: [
                 (0.5 / spacing[0]) as f32,
                 (0.5 / spacing[1]) as f32,
