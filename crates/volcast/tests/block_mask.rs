@@ -103,6 +103,24 @@ fn frames_with_and_without_the_block_mask_agree() {
     }
 }
 
+/// Four 64 × 48 views of `volume`: turned, tilted, zoomed, one orthographic.
+fn four_views(volume: &Volume) -> Vec<Camera> {
+    [0.0, 37.0, 115.0, 250.0]
+        .into_iter()
+        .enumerate()
+        .map(|(i, az)| {
+            let orbit = Orbit {
+                azimuth_deg: az,
+                elevation_deg: 25.0 - 20.0 * i as f64,
+                zoom: 1.0 + 0.5 * i as f64,
+                orthographic: i == 2,
+                ..Orbit::default()
+            };
+            Camera::orbit(volume, &orbit, 64, 48).unwrap()
+        })
+        .collect()
+}
+
 /// Renders four views of `volume` in DVR and MIP on every SIMD path with `base` options
 /// and with `other` (the same options changed), asserts that both evaluate the same
 /// samples and that their frames agree to rounding, and hands each pair's stats to
@@ -117,15 +135,7 @@ fn same_samples(
         for mode in [Mode::Dvr, Mode::Mip] {
             let mut scene = Scene::new(volume.clone(), preset("shepp-logan").unwrap());
             scene.mode = mode;
-            for (i, az) in [0.0, 37.0, 115.0, 250.0].into_iter().enumerate() {
-                let orbit = Orbit {
-                    azimuth_deg: az,
-                    elevation_deg: 25.0 - 20.0 * i as f64,
-                    zoom: 1.0 + 0.5 * i as f64,
-                    orthographic: i == 2,
-                    ..Orbit::default()
-                };
-                let cam = Camera::orbit(volume, &orbit, 64, 48).unwrap();
+            for (i, cam) in four_views(volume).iter().enumerate() {
                 // Every batch tested: which batches skip the test depends on where
                 // batches start, and so on the ranges these options change.
                 let with = RenderOptions {
@@ -137,8 +147,8 @@ fn same_samples(
                 };
                 let without = other(&with);
                 let what = format!("{level:?} {mode:?} view {i}");
-                let (a, sa) = Renderer::new().render(&scene, &cam, &with).unwrap();
-                let (b, sb) = Renderer::new().render(&scene, &cam, &without).unwrap();
+                let (a, sa) = Renderer::new().render(&scene, cam, &with).unwrap();
+                let (b, sb) = Renderer::new().render(&scene, cam, &without).unwrap();
                 assert_eq!(sa.samples_evaluated, sb.samples_evaluated, "{what}");
                 seen(level, &sa, &sb);
                 // The same samples, but batches start at other samples, and a batch's
@@ -229,14 +239,7 @@ fn trusted_batches_change_no_pixel() {
         for mode in [Mode::Dvr, Mode::Mip] {
             let mut scene = Scene::new(volume.clone(), preset("shepp-logan").unwrap());
             scene.mode = mode;
-            for (i, az) in [0.0, 37.0, 115.0, 250.0].into_iter().enumerate() {
-                let orbit = Orbit {
-                    azimuth_deg: az,
-                    elevation_deg: 25.0 - 20.0 * i as f64,
-                    orthographic: i == 2,
-                    ..Orbit::default()
-                };
-                let cam = Camera::orbit(&volume, &orbit, 64, 48).unwrap();
+            for (i, cam) in four_views(&volume).iter().enumerate() {
                 let opts = |trust: bool| RenderOptions {
                     simd: choice(level),
                     threads: Some(2),
@@ -245,8 +248,8 @@ fn trusted_batches_change_no_pixel() {
                     ..RenderOptions::default()
                 };
                 let what = format!("{level:?} {mode:?} view {i}");
-                let (a, sa) = Renderer::new().render(&scene, &cam, &opts(true)).unwrap();
-                let (b, sb) = Renderer::new().render(&scene, &cam, &opts(false)).unwrap();
+                let (a, sa) = Renderer::new().render(&scene, cam, &opts(true)).unwrap();
+                let (b, sb) = Renderer::new().render(&scene, cam, &opts(false)).unwrap();
                 // Every sample is handed to the kernel either way.
                 assert_eq!(
                     sa.samples_evaluated + sa.samples_skipped_by_blocks,

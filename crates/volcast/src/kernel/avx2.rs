@@ -807,21 +807,7 @@ unsafe fn run<const K: u8, const M: u8>(
             };
             break Some((m, p, c, f, off, rows, value));
         };
-        let (m, p, c, f, off, rows, value) = if pipelined {
-            let cur = held.take();
-            held = next;
-            match cur {
-                Some(x) => x,
-                // The first turn only fetches.
-                None if held.is_some() => continue,
-                None => break,
-            }
-        } else {
-            match next {
-                Some(x) => x,
-                None => break,
-            }
-        };
+        let (m, p, c, f, off, rows, value) = take_turn!(held, next, pipelined);
         if !dvr {
             best = _mm256_blendv_ps(best, _mm256_max_ps(value, best), _mm256_castsi256_ps(m));
             continue;

@@ -889,21 +889,7 @@ unsafe fn run<const K: u8, const M: u8>(
             };
             (m, p, c, f, rows, value)
         });
-        let (m, p, c, f, rows, value) = if pipelined {
-            let cur = held.take();
-            held = next;
-            match cur {
-                Some(x) => x,
-                // The first turn only fetches.
-                None if held.is_some() => continue,
-                None => break,
-            }
-        } else {
-            match next {
-                Some(x) => x,
-                None => break,
-            }
-        };
+        let (m, p, c, f, rows, value) = take_turn!(held, next, pipelined);
         if !dvr {
             best = _mm512_mask_max_ps(best, m, value, best);
             continue;

@@ -27,6 +27,28 @@ pub fn compositing(sh: &Shared) -> u8 {
     }
 }
 
+/// One turn of `run`'s loop: with `$pipelined`, the batch fetched in the previous turn
+/// comes out and `$next` waits for the next turn (the first turn only fetches, and the
+/// loop ends when neither is left); without, `$next` comes out at once.
+macro_rules! take_turn {
+    ($held:ident, $next:ident, $pipelined:expr) => {
+        if $pipelined {
+            let cur = $held.take();
+            $held = $next;
+            match cur {
+                Some(x) => x,
+                None if $held.is_some() => continue,
+                None => break,
+            }
+        } else {
+            match $next {
+                Some(x) => x,
+                None => break,
+            }
+        }
+    };
+}
+
 /// `run` for a voxel type and a compositing (both known only at run time).
 macro_rules! run_for {
     ($kind:expr, $mode:expr, $($arg:expr),*) => {
