@@ -112,14 +112,9 @@ fn a_run_of_rays_matches_ray_by_ray() {
     use volcast::camera::{Camera, Ray};
     use volcast::kernel::RayResult;
     use volcast::ray::{pixel_model_ray, sample_span, RaySpan};
-    use volcast::{Mode, VoxelType};
+    use volcast::Mode;
     let base = phantom::shepp_logan(20);
-    for ty in [
-        VoxelType::U8,
-        VoxelType::U16,
-        VoxelType::I16,
-        VoxelType::F32,
-    ] {
+    for ty in VOXEL_TYPES {
         for (mode, shaded) in [(Mode::Dvr, false), (Mode::Dvr, true), (Mode::Mip, false)] {
             let scene = scene(convert(&base, ty), mode, shaded);
             let cam = Camera::orbit(&scene.volume, &orbit(30.0, 20.0, false), 24, 24).unwrap();

@@ -36,12 +36,7 @@ fn check(scene: &Scene, camera: &Camera, layouts: &[VolumeLayout], what: &str) {
 #[test]
 fn every_voxel_type_layout_and_level_matches_the_reference() {
     let base = phantom::shepp_logan(20);
-    for ty in [
-        VoxelType::U8,
-        VoxelType::U16,
-        VoxelType::I16,
-        VoxelType::F32,
-    ] {
+    for ty in VOXEL_TYPES {
         let s = scene(convert(&base, ty), Mode::Dvr, false);
         let cam = Camera::orbit(&s.volume, &orbit(30.0, 20.0, false), 28, 28).unwrap();
         check(

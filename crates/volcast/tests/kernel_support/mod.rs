@@ -13,6 +13,14 @@ use volcast::{Frame, Scene, TransferFunction, Volume, VoxelData, VoxelType};
 
 pub const BG: [f32; 3] = [0.1, 0.2, 0.3];
 
+/// Every voxel type the kernel reads natively.
+pub const VOXEL_TYPES: [VoxelType; 4] = [
+    VoxelType::U8,
+    VoxelType::U16,
+    VoxelType::I16,
+    VoxelType::F32,
+];
+
 /// A semi-transparent transfer function over the volume's value range.
 pub fn relative_tf() -> TransferFunction {
     TransferFunction::new(
