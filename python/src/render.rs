@@ -10,7 +10,7 @@ use std::sync::{Arc, Mutex, OnceLock};
 use pyo3::exceptions::{PyRuntimeError, PyTypeError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
-use volcast::options::{Assignment, Emptiness, Pipeline, SimdChoice};
+use volcast::options::{Assignment, Emptiness, Gathers, Pipeline, SimdChoice};
 use volcast::{EngineKind, Lighting, Mode, RenderOptions, Renderer, Scene, Volume, VoxelData};
 
 use crate::camera::PyCamera;
@@ -74,6 +74,7 @@ pub const OPTION_NAMES: &[&str] = &[
     "pipeline",
     "producers",
     "simd",
+    "gathers",
     "emptiness",
 ];
 
@@ -184,6 +185,14 @@ fn set_option(o: &mut RenderOptions, key: &str, v: &Bound<'_, PyAny>) -> PyResul
             }
         }
         "producers" => o.producers = uint("an integer")? as usize,
+        "gathers" => {
+            let s = get_str(key, v)?;
+            o.gathers = Gathers::parse(&s).ok_or_else(|| {
+                errors::value(format!(
+                    "gathers '{s}' must be \"auto\", \"instructions\" or \"loads\""
+                ))
+            })?
+        }
         "simd" => {
             o.simd = match get_str(key, v)?.as_str() {
                 "auto" => SimdChoice::Auto,

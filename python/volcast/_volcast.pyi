@@ -237,7 +237,8 @@ def render(
     tile_size, k, refine, block_mask, block_trust, sub_blocks, leaf_boxes, merged_leaves, hash_bits, hash_seed, leaf_size, layout ("bricked" / "linear")
     or bricked (bool), brick_size, huge_pages, prefetch, assignment ("static" / "dynamic"),
     pipeline ("split" / "fused"), producers, simd ("auto" / "scalar" / "avx2" /
-    "avx512"), emptiness ("opacity", "raw:N" or an int N).
+    "avx512"), gathers ("auto" / "instructions" / "loads": how the AVX2 path fetches
+    voxels), emptiness ("opacity", "raw:N" or an int N).
 
     ``progress``, a callable, is called with (tiles done, tiles in the frame) on the
     calling thread while the render runs (at most every 50 ms, and once at the end with

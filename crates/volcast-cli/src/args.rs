@@ -3,7 +3,9 @@
 use anyhow::{anyhow, bail, Context, Result};
 use clap::Args;
 use volcast::camera::Orbit;
-use volcast::options::{Approximation, Assignment, Emptiness, Pipeline, Prop1Policy, SimdChoice};
+use volcast::options::{
+    Approximation, Assignment, Emptiness, Gathers, Pipeline, Prop1Policy, SimdChoice,
+};
 use volcast::{EngineKind, RenderOptions, VoxelType};
 use volcast_io::{LoadOptions, Loaded};
 
@@ -229,6 +231,10 @@ pub struct EngineArgs {
     /// SIMD path: auto, scalar, avx2, avx512.
     #[arg(long)]
     pub simd: Option<String>,
+    /// How the AVX2 path fetches voxels: auto (scalar loads), instructions (the gather
+    /// instructions) or loads. The same pixels either way.
+    #[arg(long, value_name = "auto|instructions|loads")]
+    pub gathers: Option<String>,
     /// How the approximation finds a subtile's leaves: frustum (exact, default) or
     /// corners (the paper's literal four corner rays; can miss leaves).
     #[arg(long, value_name = "frustum|corners")]
@@ -341,6 +347,10 @@ impl EngineArgs {
                 "avx512" => SimdChoice::Avx512,
                 _ => bail!("--simd '{v}' must be auto, scalar, avx2 or avx512"),
             };
+        }
+        if let Some(v) = &self.gathers {
+            o.gathers = Gathers::parse(v)
+                .ok_or_else(|| anyhow!("--gathers '{v}' must be auto, instructions or loads"))?;
         }
         if let Some(v) = &self.approximation {
             o.approximation = Approximation::parse(v)

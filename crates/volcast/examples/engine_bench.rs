@@ -243,6 +243,14 @@ fn configs(threads: usize) -> Vec<(&'static str, RenderOptions)> {
             }),
         ),
         (
+            // The AVX2 path's gather instructions instead of scalar loads.
+            "stream-gathers",
+            s(RenderOptions {
+                gathers: volcast::options::Gathers::Instructions,
+                ..base.clone()
+            }),
+        ),
+        (
             "stream-norefine-nopf",
             s(RenderOptions {
                 refine: false,

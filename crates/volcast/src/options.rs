@@ -108,6 +108,35 @@ pub enum SimdChoice {
     Avx512,
 }
 
+/// How the AVX2 path fetches voxels and table entries.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Gathers {
+    /// Scalar loads: on the AVX2 path's CPUs measured so far, gather instructions are
+    /// microcoded and slower (Zen 1: 8 ns per `vpgatherdd ymm` against 2.4 ns for eight
+    /// loads sharing their indices; frames 1.10–1.19× faster, session 13).
+    Auto,
+    /// The gather instructions (`vpgatherdd`, `vpgatherdq`).
+    Instructions,
+    /// Scalar loads, one per lane.
+    Loads,
+}
+
+impl Gathers {
+    pub fn parse(s: &str) -> Option<Gathers> {
+        match s {
+            "auto" => Some(Gathers::Auto),
+            "instructions" => Some(Gathers::Instructions),
+            "loads" => Some(Gathers::Loads),
+            _ => None,
+        }
+    }
+
+    /// Whether the AVX2 path uses scalar loads.
+    pub fn loads(self) -> bool {
+        self != Gathers::Instructions
+    }
+}
+
 /// What makes an octree node empty.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Emptiness {
@@ -163,6 +192,9 @@ pub struct RenderOptions {
     /// AVX2; kernel/blocks.rs `TRUSTED_AFTER_FULL`): exact, 1–6 % faster frames, a few
     /// more samples evaluated.
     pub block_trust: bool,
+    /// How the AVX2 path fetches voxels and table entries (the AVX-512 path always uses
+    /// its gather instructions): the same pixels either way.
+    pub gathers: Gathers,
 }
 
 impl Default for RenderOptions {
@@ -202,6 +234,7 @@ impl Default for RenderOptions {
             merged_leaves: true,
             huge_pages: true,
             block_trust: true,
+            gathers: Gathers::Auto,
         }
     }
 }

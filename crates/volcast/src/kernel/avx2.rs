@@ -40,6 +40,11 @@ struct Geo {
     dy: __m256i,
     dz: __m256i,
     dyz: __m256i,
+    /// The same neighbour offsets in voxels, for scalar loads: x, y, z, y + z.
+    step: [isize; 4],
+    /// Fetch voxels and table entries by scalar loads instead of gather instructions
+    /// (cores whose gathers are microcoded: see [`super::gathers`]).
+    loads: bool,
     tables: Option<[*const u32; 3]>,
     /// Power-of-two bricks: shift, side − 1, and per-axis brick stride and row length.
     shape: Option<(__m128i, __m256i, [__m256i; 3], [__m256i; 3])>,
@@ -72,6 +77,13 @@ fn geo(sh: &Shared, v: &View) -> (Geo, u8) {
         dy: seti(v.delta[1]),
         dz: seti(v.delta[2]),
         dyz: seti(v.delta[1] + v.delta[2]),
+        step: [
+            v.delta[0] as isize,
+            v.delta[1] as isize,
+            v.delta[2] as isize,
+            (v.delta[1] + v.delta[2]) as isize,
+        ],
+        loads: sh.loads,
         tables: v
             .tables
             .map(|t| [t[0].as_ptr(), t[1].as_ptr(), t[2].as_ptr()]),
@@ -103,6 +115,23 @@ fn geo(sh: &Shared, v: &View) -> (Geo, u8) {
 #[target_feature(enable = "avx2,fma,popcnt,bmi1")]
 #[inline]
 unsafe fn project<const K: u8>(
+    sh: &Shared,
+    v: &View,
+    g: &Geo,
+    ray: &RaySetup,
+    ranges: &[Range<u32>],
+) -> Raw {
+    if g.loads {
+        project_with::<K, true>(sh, v, g, ray, ranges)
+    } else {
+        project_with::<K, false>(sh, v, g, ray, ranges)
+    }
+}
+
+/// [`project`] with voxels fetched by scalar loads (`G`) or by gathers.
+#[target_feature(enable = "avx2,fma,popcnt,bmi1")]
+#[inline]
+unsafe fn project_with<const K: u8, const G: bool>(
     sh: &Shared,
     v: &View,
     g: &Geo,
@@ -142,8 +171,8 @@ unsafe fn project<const K: u8>(
         let (cx, fx) = cell(p[0], g.top[0], g.cmax[0]);
         let (cy, fy) = cell(p[1], g.top[1], g.cmax[1]);
         let (cz, fz) = cell(p[2], g.top[2], g.cmax[2]);
-        let off = offset(g, m, [cx, cy, cz]);
-        let value = trilinear::<K>(g, v, m, off, [fx, fy, fz]);
+        let off = offset::<G>(g, m, [cx, cy, cz]);
+        let value = trilinear::<K, G>(g, v, m, off, [fx, fy, fz]);
         out.evaluated += n as u32;
         let on = _mm256_castsi256_ps(m);
         if iso {
@@ -186,20 +215,76 @@ fn bits(m: Mask) -> u32 {
 fn cell(x: __m256, top: __m256, cmax: __m256i) -> (__m256i, __m256) {
     // max first: a NaN position becomes 0 (and stays inside the volume).
     let xc = _mm256_min_ps(_mm256_max_ps(x, _mm256_setzero_ps()), top);
+    // xc ≥ 0, so its truncation is too: no clamp at 0.
     let i = _mm256_min_epi32(_mm256_cvttps_epi32(xc), cmax);
-    let i = _mm256_max_epi32(i, _mm256_setzero_si256());
     (i, _mm256_sub_ps(xc, _mm256_cvtepi32_ps(i)))
 }
 
+/// The lanes of an index vector, for scalar loads.
 #[target_feature(enable = "avx2,fma,popcnt,bmi1")]
 #[inline]
-unsafe fn gather_u32(m: Mask, idx: __m256i, table: *const u32) -> __m256i {
+fn lanes(x: __m256i) -> [u32; W] {
+    let mut a = [0u32; W];
+    // SAFETY: `a` holds eight i32.
+    unsafe { _mm256_storeu_si256(a.as_mut_ptr() as *mut _, x) };
+    a
+}
+
+/// Eight unaligned 32-bit words at `base + S·ix[l]`, by eight scalar loads.
+#[target_feature(enable = "avx2,fma,popcnt,bmi1")]
+#[inline]
+unsafe fn load8<const S: usize>(base: *const u8, ix: &[u32; W]) -> __m256i {
+    let ld = |l: usize| (base.wrapping_add(ix[l] as usize * S) as *const i32).read_unaligned();
+    _mm256_setr_epi32(ld(0), ld(1), ld(2), ld(3), ld(4), ld(5), ld(6), ld(7))
+}
+
+/// [`load8`] from four bases at once, lane by lane, so one index at a time is held in
+/// a register.
+#[target_feature(enable = "avx2,fma,popcnt,bmi1")]
+#[inline]
+unsafe fn load8x4<const S: usize>(base: [*const u8; 4], ix: &[u32; W]) -> [__m256i; 4] {
+    let ld = |k: usize, l: usize| {
+        (base[k].wrapping_add(ix[l] as usize * S) as *const i32).read_unaligned()
+    };
+    let mut lo = [0, 1, 2, 3].map(|k| _mm_cvtsi32_si128(ld(k, 0)));
+    let mut hi = [0, 1, 2, 3].map(|k| _mm_cvtsi32_si128(ld(k, 4)));
+    macro_rules! lane {
+        ($l:literal) => {
+            for k in 0..4 {
+                lo[k] = _mm_insert_epi32::<$l>(lo[k], ld(k, $l));
+                hi[k] = _mm_insert_epi32::<$l>(hi[k], ld(k, 4 + $l));
+            }
+        };
+    }
+    lane!(1);
+    lane!(2);
+    lane!(3);
+    [0, 1, 2, 3].map(|k| _mm256_set_m128i(hi[k], lo[k]))
+}
+
+/// Four bases `e` voxels (of `size` bytes) from `p`.
+#[inline]
+fn bases(p: *const u8, e: [isize; 4], size: isize) -> [*const u8; 4] {
+    e.map(|e| p.wrapping_offset(e * size))
+}
+
+/// Entries `idx` of a 32-bit table for the lanes of `m` (zero elsewhere), or with
+/// `loads` for every lane: callers clamp every lane's index into the table.
+#[target_feature(enable = "avx2,fma,popcnt,bmi1")]
+#[inline]
+unsafe fn gather_u32(loads: bool, m: Mask, idx: __m256i, table: *const u32) -> __m256i {
+    if loads {
+        return load8::<4>(table as *const u8, &lanes(idx));
+    }
     _mm256_mask_i32gather_epi32::<4>(_mm256_setzero_si256(), table as *const _, idx, m)
 }
 
 #[target_feature(enable = "avx2,fma,popcnt,bmi1")]
 #[inline]
-unsafe fn gather_f32(m: Mask, idx: __m256i, table: *const f32) -> __m256 {
+unsafe fn gather_f32(loads: bool, m: Mask, idx: __m256i, table: *const f32) -> __m256 {
+    if loads {
+        return _mm256_castsi256_ps(load8::<4>(table as *const u8, &lanes(idx)));
+    }
     _mm256_mask_i32gather_ps::<4>(
         _mm256_setzero_ps(),
         table as *const _,
@@ -208,9 +293,23 @@ unsafe fn gather_f32(m: Mask, idx: __m256i, table: *const f32) -> __m256 {
     )
 }
 
+/// Voxel offsets for scalar loads: a lane outside `m` (not empty) takes the first
+/// active lane's offset, so every load reads where an active lane's gather would.
 #[target_feature(enable = "avx2,fma,popcnt,bmi1")]
 #[inline]
-unsafe fn offset(g: &Geo, m: Mask, c: [__m256i; 3]) -> __m256i {
+fn voxel_lanes(m: Mask, off: __m256i) -> [u32; W] {
+    debug_assert!(bits(m) != 0);
+    let first = _mm256_set1_epi32(bits(m).trailing_zeros() as i32);
+    lanes(_mm256_blendv_epi8(
+        _mm256_permutevar8x32_epi32(off, first),
+        off,
+        m,
+    ))
+}
+
+#[target_feature(enable = "avx2,fma,popcnt,bmi1")]
+#[inline]
+unsafe fn offset<const G: bool>(g: &Geo, m: Mask, c: [__m256i; 3]) -> __m256i {
     if let Some((shift, low, stride, row)) = g.shape {
         let axis = |a: usize| {
             _mm256_add_epi32(
@@ -222,8 +321,8 @@ unsafe fn offset(g: &Geo, m: Mask, c: [__m256i; 3]) -> __m256i {
     }
     match g.tables {
         Some(t) => _mm256_add_epi32(
-            _mm256_add_epi32(gather_u32(m, c[0], t[0]), gather_u32(m, c[1], t[1])),
-            gather_u32(m, c[2], t[2]),
+            _mm256_add_epi32(gather_u32(G, m, c[0], t[0]), gather_u32(G, m, c[1], t[1])),
+            gather_u32(G, m, c[2], t[2]),
         ),
         None => _mm256_add_epi32(
             c[0],
@@ -240,35 +339,66 @@ unsafe fn offset(g: &Geo, m: Mask, c: [__m256i; 3]) -> __m256i {
 unsafe fn pair<const K: u8>(g: &Geo, m: Mask, off: __m256i) -> (__m256, __m256) {
     let z = _mm256_setzero_si256();
     match K {
+        U8 => unpack::<K>(_mm256_mask_i32gather_epi32::<1>(
+            z,
+            g.ptr as *const _,
+            off,
+            m,
+        )),
+        U16 | I16 => unpack::<K>(_mm256_mask_i32gather_epi32::<2>(
+            z,
+            g.ptr as *const _,
+            off,
+            m,
+        )),
+        _ => {
+            let p = g.ptr as *const f32;
+            (
+                gather_f32(false, m, off, p),
+                gather_f32(false, m, _mm256_add_epi32(off, g.dx), p),
+            )
+        }
+    }
+}
+
+/// The four [`pair`]s of a cell's corners (rows y, y + 1 at z and z + 1) by scalar
+/// loads at the lanes' offsets `ix` (from [`voxel_lanes`]).
+#[target_feature(enable = "avx2,fma,popcnt,bmi1")]
+#[inline]
+unsafe fn pairs_loads<const K: u8>(g: &Geo, ix: &[u32; W]) -> [(__m256, __m256); 4] {
+    let [dx, dy, dz, dyz] = g.step;
+    let rows = [0, dy, dz, dyz];
+    match K {
+        U8 => load8x4::<1>(bases(g.ptr, rows, 1), ix).map(|w| unpack::<K>(w)),
+        U16 | I16 => load8x4::<2>(bases(g.ptr, rows, 2), ix).map(|w| unpack::<K>(w)),
+        _ => {
+            let a = load8x4::<4>(bases(g.ptr, rows, 4), ix);
+            let b = load8x4::<4>(bases(g.ptr, rows.map(|e| e + dx), 4), ix);
+            [0, 1, 2, 3].map(|k| (_mm256_castsi256_ps(a[k]), _mm256_castsi256_ps(b[k])))
+        }
+    }
+}
+
+/// Voxels x and x + 1 from the 32 bits at x (integer types).
+#[target_feature(enable = "avx2,fma,popcnt,bmi1")]
+#[inline]
+fn unpack<const K: u8>(w: __m256i) -> (__m256, __m256) {
+    match K {
         U8 => {
-            let w = _mm256_mask_i32gather_epi32::<1>(z, g.ptr as *const _, off, m);
             let ff = _mm256_set1_epi32(0xFF);
             (
                 _mm256_cvtepi32_ps(_mm256_and_si256(w, ff)),
                 _mm256_cvtepi32_ps(_mm256_and_si256(_mm256_srli_epi32::<8>(w), ff)),
             )
         }
-        U16 => {
-            let w = _mm256_mask_i32gather_epi32::<2>(z, g.ptr as *const _, off, m);
-            (
-                _mm256_cvtepi32_ps(_mm256_and_si256(w, _mm256_set1_epi32(0xFFFF))),
-                _mm256_cvtepi32_ps(_mm256_srli_epi32::<16>(w)),
-            )
-        }
-        I16 => {
-            let w = _mm256_mask_i32gather_epi32::<2>(z, g.ptr as *const _, off, m);
-            (
-                _mm256_cvtepi32_ps(_mm256_srai_epi32::<16>(_mm256_slli_epi32::<16>(w))),
-                _mm256_cvtepi32_ps(_mm256_srai_epi32::<16>(w)),
-            )
-        }
-        _ => {
-            let p = g.ptr as *const f32;
-            (
-                gather_f32(m, off, p),
-                gather_f32(m, _mm256_add_epi32(off, g.dx), p),
-            )
-        }
+        U16 => (
+            _mm256_cvtepi32_ps(_mm256_and_si256(w, _mm256_set1_epi32(0xFFFF))),
+            _mm256_cvtepi32_ps(_mm256_srli_epi32::<16>(w)),
+        ),
+        _ => (
+            _mm256_cvtepi32_ps(_mm256_srai_epi32::<16>(_mm256_slli_epi32::<16>(w))),
+            _mm256_cvtepi32_ps(_mm256_srai_epi32::<16>(w)),
+        ),
     }
 }
 
@@ -280,7 +410,7 @@ fn lerp(a: __m256, b: __m256, w: __m256) -> __m256 {
 
 #[target_feature(enable = "avx2,fma,popcnt,bmi1")]
 #[inline]
-unsafe fn trilinear<const K: u8>(
+unsafe fn trilinear<const K: u8, const G: bool>(
     g: &Geo,
     v: &View,
     m: Mask,
@@ -293,10 +423,17 @@ unsafe fn trilinear<const K: u8>(
             return trilinear_cold(v, m, off, f);
         }
     }
-    let (a0, a1) = pair::<K>(g, m, off);
-    let (b0, b1) = pair::<K>(g, m, _mm256_add_epi32(off, g.dy));
-    let (c0, c1) = pair::<K>(g, m, _mm256_add_epi32(off, g.dz));
-    let (d0, d1) = pair::<K>(g, m, _mm256_add_epi32(off, g.dyz));
+    let ((a0, a1), (b0, b1), (c0, c1), (d0, d1)) = if G {
+        let [a, b, c, d] = pairs_loads::<K>(g, &voxel_lanes(m, off));
+        (a, b, c, d)
+    } else {
+        (
+            pair::<K>(g, m, off),
+            pair::<K>(g, m, _mm256_add_epi32(off, g.dy)),
+            pair::<K>(g, m, _mm256_add_epi32(off, g.dz)),
+            pair::<K>(g, m, _mm256_add_epi32(off, g.dyz)),
+        )
+    };
     let c00 = lerp(a0, a1, f[0]);
     let c10 = lerp(b0, b1, f[0]);
     let c01 = lerp(c0, c1, f[0]);
@@ -326,17 +463,17 @@ unsafe fn trilinear_cold(v: &View, m: Mask, off: __m256i, f: [__m256; 3]) -> __m
 #[target_feature(enable = "avx2,fma,popcnt,bmi1")]
 #[inline]
 fn table_pos(x: __m256, top: f32, imax: i32) -> (__m256i, __m256) {
+    // max first: NaN becomes 0. Then x ≥ 0, and so is its truncation.
     let x = _mm256_min_ps(_mm256_max_ps(x, _mm256_setzero_ps()), _mm256_set1_ps(top));
     let i = _mm256_min_epi32(_mm256_cvttps_epi32(x), _mm256_set1_epi32(imax));
-    let i = _mm256_max_epi32(i, _mm256_setzero_si256());
     (i, _mm256_sub_ps(x, _mm256_cvtepi32_ps(i)))
 }
 
 #[target_feature(enable = "avx2,fma,popcnt,bmi1")]
 #[inline]
-unsafe fn lookup(m: Mask, i: __m256i, w: __m256, t: *const f32) -> __m256 {
-    let a = gather_f32(m, i, t);
-    let b = gather_f32(m, _mm256_add_epi32(i, _mm256_set1_epi32(1)), t);
+unsafe fn lookup(loads: bool, m: Mask, i: __m256i, w: __m256, t: *const f32) -> __m256 {
+    let a = gather_f32(loads, m, i, t);
+    let b = gather_f32(loads, m, _mm256_add_epi32(i, _mm256_set1_epi32(1)), t);
     lerp(a, b, w)
 }
 
@@ -346,13 +483,13 @@ unsafe fn lookup(m: Mask, i: __m256i, w: __m256, t: *const f32) -> __m256 {
 #[inline]
 unsafe fn gather_pairs(m: Mask, i: __m256i, t: *const u32) -> (__m256, __m256) {
     let z = _mm256_setzero_si256();
+    let fix = |x: __m256| _mm256_castpd_ps(_mm256_permute4x64_pd::<0xD8>(_mm256_castps_pd(x)));
     let mlo = _mm256_cvtepi32_epi64(_mm256_castsi256_si128(m));
     let mhi = _mm256_cvtepi32_epi64(_mm256_extracti128_si256::<1>(m));
     let lo = _mm256_mask_i32gather_epi64::<4>(z, t as *const _, _mm256_castsi256_si128(i), mlo);
     let hi =
         _mm256_mask_i32gather_epi64::<4>(z, t as *const _, _mm256_extracti128_si256::<1>(i), mhi);
     let (lo, hi) = (_mm256_castsi256_ps(lo), _mm256_castsi256_ps(hi));
-    let fix = |x: __m256| _mm256_castpd_ps(_mm256_permute4x64_pd::<0xD8>(_mm256_castps_pd(x)));
     (
         fix(_mm256_shuffle_ps::<0b10_00_10_00>(lo, hi)),
         fix(_mm256_shuffle_ps::<0b11_01_11_01>(lo, hi)),
@@ -364,6 +501,45 @@ unsafe fn gather_pairs(m: Mask, i: __m256i, t: *const u32) -> (__m256, __m256) {
 unsafe fn lookup_alpha(m: Mask, i: __m256i, w: __m256, t: *const f32) -> __m256 {
     let (a, b) = gather_pairs(m, i, t as *const u32);
     lerp(a, b, w)
+}
+
+/// Entries `i` and `i + 1` of the opacity and packed-colour table by one 16-byte load
+/// per lane: (alpha `i`, rgb `i`, alpha `i + 1`, rgb `i + 1`). Every lane's index must
+/// be in the table.
+#[target_feature(enable = "avx2,fma,popcnt,bmi1")]
+#[inline]
+unsafe fn load_alpha_rgb(i: __m256i, t: *const [u32; 2]) -> [__m256i; 4] {
+    let ix = lanes(i);
+    let ld = |l: usize| _mm_loadu_si128(t.add(ix[l] as usize) as *const _);
+    let r0 = _mm256_set_m128i(ld(4), ld(0));
+    let r1 = _mm256_set_m128i(ld(5), ld(1));
+    let r2 = _mm256_set_m128i(ld(6), ld(2));
+    let r3 = _mm256_set_m128i(ld(7), ld(3));
+    // A 4×4 transpose in each half: lanes 0–3 low, 4–7 high.
+    let t0 = _mm256_unpacklo_epi32(r0, r1);
+    let t1 = _mm256_unpackhi_epi32(r0, r1);
+    let t2 = _mm256_unpacklo_epi32(r2, r3);
+    let t3 = _mm256_unpackhi_epi32(r2, r3);
+    [
+        _mm256_unpacklo_epi64(t0, t2),
+        _mm256_unpackhi_epi64(t0, t2),
+        _mm256_unpacklo_epi64(t1, t3),
+        _mm256_unpackhi_epi64(t1, t3),
+    ]
+}
+
+/// Colour channels from packed entries `a` and `b`, interpolated at `w`.
+#[target_feature(enable = "avx2,fma,popcnt,bmi1")]
+#[inline]
+fn unpack_rgb(a: __m256i, b: __m256i, w: __m256) -> [__m256; 3] {
+    let q = _mm256_set1_epi32(1023);
+    let ch = |x: __m256i, s: i32| {
+        _mm256_cvtepi32_ps(_mm256_and_si256(
+            _mm256_srlv_epi32(x, _mm256_set1_epi32(s)),
+            q,
+        ))
+    };
+    [0, 10, 20].map(|s| lerp(ch(a, s), ch(b, s), w))
 }
 
 /// Straight colour from the packed 10-10-10 table, in units of 1/1023 (callers fold the
@@ -385,7 +561,7 @@ unsafe fn lookup_rgb(m: Mask, i: __m256i, w: __m256, t: *const u32) -> [__m256; 
 
 #[target_feature(enable = "avx2,fma,popcnt,bmi1")]
 #[inline]
-unsafe fn filter_keep(f: &Filter, m: Mask, c: [__m256i; 3]) -> Mask {
+unsafe fn filter_keep(loads: bool, f: &Filter, m: Mask, c: [__m256i; 3]) -> Mask {
     let t = &f.tables.h;
     let p = _mm256_set1_epi32(HASH_PRIME as i32);
     let reduce = |s: __m256i| {
@@ -394,12 +570,15 @@ unsafe fn filter_keep(f: &Filter, m: Mask, c: [__m256i; 3]) -> Mask {
         _mm256_sub_epi32(s, _mm256_and_si256(ge, p))
     };
     let s = reduce(_mm256_add_epi32(
-        gather_u32(m, c[0], t[0].as_ptr()),
-        gather_u32(m, c[1], t[1].as_ptr()),
+        gather_u32(loads, m, c[0], t[0].as_ptr()),
+        gather_u32(loads, m, c[1], t[1].as_ptr()),
     ));
-    let s = reduce(_mm256_add_epi32(s, gather_u32(m, c[2], t[2].as_ptr())));
+    let s = reduce(_mm256_add_epi32(
+        s,
+        gather_u32(loads, m, c[2], t[2].as_ptr()),
+    ));
     let slot = _mm256_and_si256(s, _mm256_set1_epi32(f.tables.mask as i32));
-    let word = gather_u32(m, _mm256_srli_epi32::<5>(slot), f.words.as_ptr());
+    let word = gather_u32(loads, m, _mm256_srli_epi32::<5>(slot), f.words.as_ptr());
     let bit = _mm256_srlv_epi32(word, _mm256_and_si256(slot, _mm256_set1_epi32(31)));
     let one = _mm256_set1_epi32(1);
     _mm256_and_si256(m, _mm256_cmpeq_epi32(_mm256_and_si256(bit, one), one))
@@ -409,6 +588,7 @@ unsafe fn filter_keep(f: &Filter, m: Mask, c: [__m256i; 3]) -> Mask {
 #[target_feature(enable = "avx2,fma,popcnt,bmi1")]
 #[inline]
 unsafe fn block_keep(
+    loads: bool,
     m: Mask,
     c: [__m256i; 3],
     (words, nx, nxy): (*const u32, __m256i, __m256i),
@@ -431,7 +611,7 @@ unsafe fn block_keep(
         ),
     );
     let t = _mm256_or_si256(_mm256_slli_epi32::<3>(b), sub);
-    let word = gather_u32(m, _mm256_srli_epi32::<5>(t), words);
+    let word = gather_u32(loads, m, _mm256_srli_epi32::<5>(t), words);
     let bit = _mm256_srlv_epi32(word, _mm256_and_si256(t, _mm256_set1_epi32(31)));
     _mm256_and_si256(m, _mm256_cmpeq_epi32(_mm256_and_si256(bit, one), one))
 }
@@ -464,7 +644,12 @@ unsafe fn row(g: &Geo, m: Mask, o: __m256i) -> __m256i {
 /// rows, the central differences, as in the AVX-512 path.
 #[target_feature(enable = "avx2,fma,popcnt,bmi1")]
 #[inline]
-unsafe fn early_rows(g: &Geo, m: Mask, off: __m256i) -> [__m256i; 4] {
+unsafe fn early_rows<const G: bool>(g: &Geo, m: Mask, off: __m256i) -> [__m256i; 4] {
+    if G {
+        let [dx, dy, dz, dyz] = g.step;
+        let rows = [-dx, dy - dx, dz - dx, dyz - dx];
+        return load8x4::<1>(bases(g.ptr, rows, 1), &voxel_lanes(m, off));
+    }
     let base = _mm256_sub_epi32(off, g.dx);
     [
         row(g, m, base),
@@ -515,7 +700,7 @@ fn value_from_rows(r: [__m256i; 4], f: [__m256; 3]) -> __m256 {
 /// eight more rows (y − 1, y + 2 and z − 1, z + 2).
 #[target_feature(enable = "avx2,fma,popcnt,bmi1")]
 #[inline]
-unsafe fn differences_u8_linear(
+unsafe fn differences_u8_linear<const G: bool>(
     g: &Geo,
     m: Mask,
     off: __m256i,
@@ -550,12 +735,26 @@ unsafe fn differences_u8_linear(
             f,
         ),
     );
-    let (ym0, ym1, yp0, yp1) = (at(-1, 0), at(-1, 1), at(2, 0), at(2, 1));
+    // Rows y − 1 and y + 2 (at z, z + 1), then z − 1 and z + 2 (at y, y + 1).
+    let ys = [(-1, 0), (-1, 1), (2, 0), (2, 1)];
+    let zs = [(0, -1), (1, -1), (0, 2), (1, 2)];
+    let ([ym0, ym1, yp0, yp1], [zm0, zm1, zp0, zp1]) = if G {
+        let ix = voxel_lanes(m, off);
+        let e = |(dy, dz): (isize, isize)| dy * g.step[1] + dz * g.step[2];
+        (
+            load8x4::<1>(bases(g.ptr, ys.map(e), 1), &ix),
+            load8x4::<1>(bases(g.ptr, zs.map(e), 1), &ix),
+        )
+    } else {
+        (
+            ys.map(|(y, z)| at(y as i32, z as i32)),
+            zs.map(|(y, z)| at(y as i32, z as i32)),
+        )
+    };
     let gy = _mm256_sub_ps(
         bilerp(x[1], along_x(yp0, 0, fx), x[3], along_x(yp1, 0, fx), f),
         bilerp(along_x(ym0, 0, fx), x[0], along_x(ym1, 0, fx), x[2], f),
     );
-    let (zm0, zm1, zp0, zp1) = (at(0, -1), at(1, -1), at(0, 2), at(1, 2));
     let gz = _mm256_sub_ps(
         bilerp(x[2], x[3], along_x(zp0, 0, fx), along_x(zp1, 0, fx), f),
         bilerp(along_x(zm0, 0, fx), along_x(zm1, 0, fx), x[0], x[1], f),
@@ -566,7 +765,7 @@ unsafe fn differences_u8_linear(
 #[target_feature(enable = "avx2,fma,popcnt,bmi1")]
 #[inline]
 #[allow(clippy::too_many_arguments)]
-unsafe fn shade<const K: u8>(
+unsafe fn shade<const K: u8, const G: bool>(
     sh: &Shared,
     g: &Geo,
     v: &View,
@@ -582,7 +781,7 @@ unsafe fn shade<const K: u8>(
     let one = _mm256_set1_ps(1.0);
     let mut grad = [_mm256_setzero_ps(); 3];
     if let Some((off, r)) = rows {
-        let d = differences_u8_linear(g, m, off, r, f);
+        let d = differences_u8_linear::<G>(g, m, off, r, f);
         for a in 0..3 {
             grad[a] = _mm256_mul_ps(d[a], _mm256_set1_ps(sh.grad_scale[a]));
         }
@@ -599,7 +798,7 @@ unsafe fn shade<const K: u8>(
             let mut ff = f;
             cc[a] = ca;
             ff[a] = fa;
-            val[s] = trilinear::<K>(g, v, m, offset(g, m, cc), ff);
+            val[s] = trilinear::<K, G>(g, v, m, offset::<G>(g, m, cc), ff);
         }
         grad[a] = _mm256_mul_ps(
             _mm256_sub_ps(val[0], val[1]),
@@ -639,7 +838,7 @@ unsafe fn shade<const K: u8>(
                 light.pow_scale,
                 (light.pow.len() - 3) as i32,
             );
-            lookup(lit, pi, pw, light.pow.as_ptr())
+            lookup(G, lit, pi, pw, light.pow.as_ptr())
         }
     };
     let diff = _mm256_blendv_ps(one, cos, litf);
@@ -707,6 +906,24 @@ unsafe fn run<const K: u8, const M: u8>(
     ranges: &[Range<u32>],
     filter: Option<&Filter>,
 ) -> Raw {
+    if g.loads {
+        run_with::<K, M, true>(sh, v, g, ray, ranges, filter)
+    } else {
+        run_with::<K, M, false>(sh, v, g, ray, ranges, filter)
+    }
+}
+
+/// [`run`] with voxels and table entries fetched by scalar loads (`G`) or by gathers.
+#[target_feature(enable = "avx2,fma,popcnt,bmi1")]
+#[inline]
+unsafe fn run_with<const K: u8, const M: u8, const G: bool>(
+    sh: &Shared,
+    v: &View,
+    g: &Geo,
+    ray: &RaySetup,
+    ranges: &[Range<u32>],
+    filter: Option<&Filter>,
+) -> Raw {
     let mut out = Raw::default();
     let mut idx = [0u32; W];
     let mut it = Indices::new(ranges, ray.span.count);
@@ -738,6 +955,7 @@ unsafe fn run<const K: u8, const M: u8>(
     let mut trusted = 0u32;
     // A batch whose voxels are fetched, composited in the next turn.
     let mut held: Option<Fetched> = None;
+
     loop {
         // The next batch with lanes left, its voxels fetched; `None` at the ray's end.
         let next = loop {
@@ -771,7 +989,7 @@ unsafe fn run<const K: u8, const M: u8>(
             let c = [cx, cy, cz];
             let f = [fx, fy, fz];
             if let Some(fl) = filter {
-                let keep = filter_keep(fl, m, c);
+                let keep = filter_keep(G, fl, m, c);
                 let kept = bits(keep).count_ones();
                 out.skipped += n as u32 - kept;
                 m = keep;
@@ -783,7 +1001,7 @@ unsafe fn run<const K: u8, const M: u8>(
                 if trusted > 0 {
                     trusted -= 1;
                 } else {
-                    let keep = block_keep(m, c, bm);
+                    let keep = block_keep(G, m, c, bm);
                     let kept = bits(keep).count_ones();
                     out.block_skipped += bits(m).count_ones() - kept;
                     if kept == W as u32 {
@@ -796,14 +1014,14 @@ unsafe fn run<const K: u8, const M: u8>(
                 }
             }
             evaluated += bits(m).count_ones();
-            let off = offset(g, m, c);
+            let off = offset::<G>(g, m, c);
             // Shaded 8-bit linear batches read the cells' rows one voxel early: the same four
             // gathers give the value (bytes 1, 2) and half the gradient (bytes 0…3).
             let rows = (K == U8 && dvr && shaded && !grad_is_slow::<K>(g, m, c))
-                .then(|| early_rows(g, m, off));
+                .then(|| early_rows::<G>(g, m, off));
             let value = match rows {
                 Some(r) => value_from_rows(r, f),
-                None => trilinear::<K>(g, v, m, off, f),
+                None => trilinear::<K, G>(g, v, m, off, f),
             };
             break Some((m, p, c, f, off, rows, value));
         };
@@ -817,25 +1035,34 @@ unsafe fn run<const K: u8, const M: u8>(
             (LUT_SIZE - 1) as f32,
             (LUT_SIZE - 2) as i32,
         );
-        let alpha = lookup_alpha(m, ti, tw, chan[3]);
-        // Lanes with a value (NaN is missing data) and some opacity.
-        let live = _mm256_cmp_ps::<_CMP_ORD_Q>(value, value);
-        let am = _mm256_and_si256(
-            m,
-            _mm256_castps_si256(_mm256_and_ps(
-                live,
-                _mm256_cmp_ps::<_CMP_GT_OQ>(alpha, zero),
-            )),
-        );
+        let (alpha, colour) = if G {
+            let [a0, c0, a1, c1] = load_alpha_rgb(ti, sh.alpha_rgb10.as_ptr());
+            let alpha = lerp(_mm256_castsi256_ps(a0), _mm256_castsi256_ps(a1), tw);
+            (alpha, Some((c0, c1)))
+        } else {
+            (lookup_alpha(m, ti, tw, chan[3]), None)
+        };
+        // Lanes with a value (NaN is missing data, only in float volumes) and some
+        // opacity.
+        let opaque = _mm256_cmp_ps::<_CMP_GT_OQ>(alpha, zero);
+        let live = if K == F32 {
+            _mm256_and_ps(opaque, _mm256_cmp_ps::<_CMP_ORD_Q>(value, value))
+        } else {
+            opaque
+        };
+        let am = _mm256_and_si256(m, _mm256_castps_si256(live));
         if bits(am) == 0 {
             continue;
         }
-        let mut rgb = lookup_rgb(am, ti, tw, sh.rgb10.as_ptr());
+        let mut rgb = match colour {
+            Some((c0, c1)) => unpack_rgb(c0, c1, tw),
+            None => lookup_rgb(am, ti, tw, sh.rgb10.as_ptr()),
+        };
         if shaded {
             // Shading adds a specular term: it needs the colour itself.
             let unit = _mm256_set1_ps(1.0 / 1023.0);
             rgb = rgb.map(|x| _mm256_mul_ps(x, unit));
-            rgb = shade::<K>(sh, g, v, am, p, c, f, to_eye, rgb, rows.map(|r| (off, r)));
+            rgb = shade::<K, G>(sh, g, v, am, p, c, f, to_eye, rgb, rows.map(|r| (off, r)));
         }
         let amf = _mm256_castsi256_ps(am);
         let a = _mm256_and_ps(alpha, amf);

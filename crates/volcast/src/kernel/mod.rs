@@ -163,10 +163,16 @@ pub(crate) struct Shared {
     /// 1/1023) for the SIMD paths: one 64-bit gather fetches entries `i` and `i + 1`.
     /// The quantisation moves a composited channel by at most 0.5/1023.
     pub rgb10: Arc<Vec<u32>>,
+    /// Opacity (f32 bits) and `rgb10` side by side per entry: one 16-byte load reads
+    /// entries `i` and `i + 1` of both, where gathers are emulated by loads.
+    pub alpha_rgb10: Arc<Vec<[u32; 2]>>,
     pub light: Option<Arc<LightF32>>,
     /// Stop once the transmittance falls to this (`1 − threshold`).
     pub t_min: Option<f32>,
     pub prefetch: bool,
+    /// The AVX2 path fetches by scalar loads, not gather instructions
+    /// (`RenderOptions::gathers`).
+    pub loads: bool,
     /// DVR batches after one the block mask kept whole that skip its test
     /// ([`blocks::TRUSTED_AFTER_FULL`], or 0 with `RenderOptions::block_trust` off).
     pub trust_after_full: u32,
@@ -414,6 +420,7 @@ pub struct KernelTables {
     table: Arc<ClassificationTable>,
     chan: Arc<[Vec<f32>; 4]>,
     rgb10: Arc<Vec<u32>>,
+    alpha_rgb10: Arc<Vec<[u32; 2]>>,
     light: Option<Arc<LightF32>>,
 }
 
@@ -426,11 +433,14 @@ impl KernelTables {
             ch.extend(table.entries_f32.iter().map(|e| e[c]));
             ch.push(*ch.last().unwrap_or(&0.0));
         }
-        let rgb10 = (0..=LUT_SIZE)
+        let rgb10: Vec<u32> = (0..=LUT_SIZE)
             .map(|i| {
                 let q = |c: usize| (chan[c][i].clamp(0.0, 1.0) * 1023.0).round() as u32;
                 q(0) | q(1) << 10 | q(2) << 20
             })
+            .collect();
+        let alpha_rgb10 = (0..=LUT_SIZE)
+            .map(|i| [chan[3][i].to_bits(), rgb10[i]])
             .collect();
         KernelTables {
             tf: scene.tf.clone(),
@@ -440,6 +450,7 @@ impl KernelTables {
             table: Arc::new(table),
             chan: Arc::new(chan),
             rgb10: Arc::new(rgb10),
+            alpha_rgb10: Arc::new(alpha_rgb10),
             light: scene.lighting.as_ref().map(|l| Arc::new(LightF32::new(l))),
         }
     }
@@ -522,10 +533,12 @@ impl<'a> KernelContext<'a> {
             lo: table.lo as f32,
             scale: table.scale() as f32,
             rgb10: tables.rgb10.clone(),
+            alpha_rgb10: tables.alpha_rgb10.clone(),
             chan: tables.chan.clone(),
             light: tables.light.clone(),
             t_min: options.early_termination.map(|t| (1.0 - t) as f32),
             prefetch: options.prefetch,
+            loads: options.gathers.loads(),
             trust_after_full: if options.block_trust {
                 blocks::TRUSTED_AFTER_FULL
             } else {
