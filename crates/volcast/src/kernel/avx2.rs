@@ -43,7 +43,7 @@ struct Geo {
     /// The same neighbour offsets in voxels, for scalar loads: x, y, z, y + z.
     step: [isize; 4],
     /// Fetch voxels and table entries by scalar loads instead of gather instructions
-    /// (cores whose gathers are microcoded: see [`super::gathers`]).
+    /// (cores whose gathers are microcoded: `RenderOptions::gathers`).
     loads: bool,
     tables: Option<[*const u32; 3]>,
     /// Power-of-two bricks: shift, side − 1, and per-axis brick stride and row length.
@@ -548,15 +548,7 @@ fn unpack_rgb(a: __m256i, b: __m256i, w: __m256) -> [__m256; 3] {
 #[inline]
 unsafe fn lookup_rgb(m: Mask, i: __m256i, w: __m256, t: *const u32) -> [__m256; 3] {
     let (a, b) = gather_pairs(m, i, t);
-    let (a, b) = (_mm256_castps_si256(a), _mm256_castps_si256(b));
-    let q = _mm256_set1_epi32(1023);
-    let ch = |x: __m256i, s: i32| {
-        _mm256_cvtepi32_ps(_mm256_and_si256(
-            _mm256_srlv_epi32(x, _mm256_set1_epi32(s)),
-            q,
-        ))
-    };
-    [0, 10, 20].map(|s| lerp(ch(a, s), ch(b, s), w))
+    unpack_rgb(_mm256_castps_si256(a), _mm256_castps_si256(b), w)
 }
 
 #[target_feature(enable = "avx2,fma,popcnt,bmi1")]
