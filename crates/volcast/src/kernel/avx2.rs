@@ -50,7 +50,14 @@ struct Geo {
     shape: Option<(__m128i, __m256i, [__m256i; 3], [__m256i; 3])>,
     safe: __m256i,
     check: bool,
+    /// Largest offset whose four pair reads stay in the array (`safe` less a row and a
+    /// slice): [`voxel_lanes`] clamps every lane to it when `check`.
+    loads_max: __m256i,
+    /// The offsets from which [`row_lanes`]' reads stay in the array (8-bit data).
+    rows: (__m256i, __m256i),
     ptr: *const u8,
+    /// The array's length in bytes (for debug checks of the scalar loads).
+    bytes: usize,
     /// The block mask's words and its x and x·y block strides.
     blocks: Option<(*const u32, __m256i, __m256i)>,
 }
@@ -61,13 +68,17 @@ entry_points!("avx2,fma,popcnt,bmi1");
 #[target_feature(enable = "avx2,fma,popcnt,bmi1")]
 #[inline]
 fn geo(sh: &Shared, v: &View) -> (Geo, u8) {
-    let (ptr, kind) = match v.data {
-        VoxelRef::U8(d) => (d.as_ptr(), U8),
-        VoxelRef::U16(d) => (d.as_ptr() as *const u8, U16),
-        VoxelRef::I16(d) => (d.as_ptr() as *const u8, I16),
-        VoxelRef::F32(d) => (d.as_ptr() as *const u8, F32),
+    let (ptr, kind, len) = match v.data {
+        VoxelRef::U8(d) => (d.as_ptr(), U8, d.len()),
+        VoxelRef::U16(d) => (d.as_ptr() as *const u8, U16, d.len()),
+        VoxelRef::I16(d) => (d.as_ptr() as *const u8, I16, d.len()),
+        VoxelRef::F32(d) => (d.as_ptr() as *const u8, F32, d.len()),
     };
-    let seti = |x: usize| _mm256_set1_epi32(x as i32);
+    let seti = |x: usize| _mm256_set1_epi32(x.min(i32::MAX as usize) as i32);
+    let [dx, dy, dz] = v.delta;
+    // Rows y − 1 … y + 2 and slices z − 1 … z + 2 of 4-byte reads from one voxel early.
+    let rows_lo = dx.max(dy).max(dz);
+    let rows_hi = len.saturating_sub(4 + (dy + 2 * dz).max(2 * dy + dz));
     let geo = Geo {
         top: [0, 1, 2].map(|a| _mm256_set1_ps((v.dims[a] - 1) as f32)),
         cmax: [0, 1, 2].map(|a| seti(v.dims[a].saturating_sub(2))),
@@ -95,9 +106,12 @@ fn geo(sh: &Shared, v: &View) -> (Geo, u8) {
                 b.row.map(seti),
             )
         }),
-        safe: seti(v.pair_safe_max.min(i32::MAX as usize)),
+        safe: seti(v.pair_safe_max),
         check: v.pair_check,
+        loads_max: seti(v.pair_safe_max.saturating_sub(dy + dz)),
+        rows: (seti(rows_lo), seti(rows_hi.max(rows_lo))),
         ptr,
+        bytes: len * [1, 2, 2, 4][kind as usize],
         blocks: sh.blocks.as_ref().map(|b| {
             (
                 b.words.as_ptr(),
@@ -262,6 +276,24 @@ unsafe fn load8x4<const S: usize>(base: [*const u8; 4], ix: &[u32; W]) -> [__m25
     [0, 1, 2, 3].map(|k| _mm256_set_m128i(hi[k], lo[k]))
 }
 
+/// Rows `e` voxels (of `S` bytes) from each lane's offset `ix`: [`load8x4`] from four
+/// bases, every read checked to lie in the array in debug builds.
+#[target_feature(enable = "avx2,fma,popcnt,bmi1")]
+#[inline]
+unsafe fn load_rows<const S: usize>(g: &Geo, e: [isize; 4], ix: &[u32; W]) -> [__m256i; 4] {
+    if cfg!(debug_assertions) {
+        for (l, e) in ix.iter().flat_map(|&i| e.map(|e| (i as isize, e))) {
+            let at = (l + e) * S as isize;
+            assert!(
+                at >= 0 && at as usize + 4 <= g.bytes,
+                "read at {at} of {}",
+                g.bytes
+            );
+        }
+    }
+    load8x4::<S>(bases(g.ptr, e, S as isize), ix)
+}
+
 /// Four bases `e` voxels (of `size` bytes) from `p`.
 #[inline]
 fn bases(p: *const u8, e: [isize; 4], size: isize) -> [*const u8; 4] {
@@ -293,18 +325,31 @@ unsafe fn gather_f32(loads: bool, m: Mask, idx: __m256i, table: *const f32) -> _
     )
 }
 
-/// Voxel offsets for scalar loads: a lane outside `m` (not empty) takes the first
-/// active lane's offset, so every load reads where an active lane's gather would.
+/// Voxel offsets for scalar loads, every lane's own. A lane outside the batch's mask
+/// still holds a cell inside the volume (`cell` clamps), so its loads are in bounds —
+/// once clamped to `safe` where the last pair could overrun — and their values are
+/// never used. Not waiting for the mask takes the block test off the loads' dependency
+/// chain: 1.04–1.08 faster on Zen 3 (session 14) than taking the first active lane's
+/// offset.
 #[target_feature(enable = "avx2,fma,popcnt,bmi1")]
 #[inline]
-fn voxel_lanes(m: Mask, off: __m256i) -> [u32; W] {
-    debug_assert!(bits(m) != 0);
-    let first = _mm256_set1_epi32(bits(m).trailing_zeros() as i32);
-    lanes(_mm256_blendv_epi8(
-        _mm256_permutevar8x32_epi32(off, first),
-        off,
-        m,
-    ))
+fn voxel_lanes(g: &Geo, off: __m256i) -> [u32; W] {
+    lanes(if g.check {
+        _mm256_min_epi32(off, g.loads_max)
+    } else {
+        off
+    })
+}
+
+/// Offsets for [`early_rows`] and the rows of [`differences_u8_linear`], which read one
+/// voxel and one row and slice beyond the cell: every lane clamped into `rows` (where
+/// all those reads stay in the array). Lanes in the batch already are (those paths serve
+/// only cells at least one voxel from every face); the others' values are never used.
+#[target_feature(enable = "avx2,fma,popcnt,bmi1")]
+#[inline]
+fn row_lanes(g: &Geo, off: __m256i) -> [u32; W] {
+    let (lo, hi) = g.rows;
+    lanes(_mm256_min_epi32(_mm256_max_epi32(off, lo), hi))
 }
 
 #[target_feature(enable = "avx2,fma,popcnt,bmi1")]
@@ -369,11 +414,11 @@ unsafe fn pairs_loads<const K: u8>(g: &Geo, ix: &[u32; W]) -> [(__m256, __m256);
     let [dx, dy, dz, dyz] = g.step;
     let rows = [0, dy, dz, dyz];
     match K {
-        U8 => load8x4::<1>(bases(g.ptr, rows, 1), ix).map(|w| unpack::<K>(w)),
-        U16 | I16 => load8x4::<2>(bases(g.ptr, rows, 2), ix).map(|w| unpack::<K>(w)),
+        U8 => load_rows::<1>(g, rows, ix).map(|w| unpack::<K>(w)),
+        U16 | I16 => load_rows::<2>(g, rows, ix).map(|w| unpack::<K>(w)),
         _ => {
-            let a = load8x4::<4>(bases(g.ptr, rows, 4), ix);
-            let b = load8x4::<4>(bases(g.ptr, rows.map(|e| e + dx), 4), ix);
+            let a = load_rows::<4>(g, rows, ix);
+            let b = load_rows::<4>(g, rows.map(|e| e + dx), ix);
             [0, 1, 2, 3].map(|k| (_mm256_castsi256_ps(a[k]), _mm256_castsi256_ps(b[k])))
         }
     }
@@ -424,7 +469,7 @@ unsafe fn trilinear<const K: u8, const G: bool>(
         }
     }
     let ((a0, a1), (b0, b1), (c0, c1), (d0, d1)) = if G {
-        let [a, b, c, d] = pairs_loads::<K>(g, &voxel_lanes(m, off));
+        let [a, b, c, d] = pairs_loads::<K>(g, &voxel_lanes(g, off));
         (a, b, c, d)
     } else {
         (
@@ -640,7 +685,7 @@ unsafe fn early_rows<const G: bool>(g: &Geo, m: Mask, off: __m256i) -> [__m256i;
     if G {
         let [dx, dy, dz, dyz] = g.step;
         let rows = [-dx, dy - dx, dz - dx, dyz - dx];
-        return load8x4::<1>(bases(g.ptr, rows, 1), &voxel_lanes(m, off));
+        return load_rows::<1>(g, rows, &row_lanes(g, off));
     }
     let base = _mm256_sub_epi32(off, g.dx);
     [
@@ -731,11 +776,11 @@ unsafe fn differences_u8_linear<const G: bool>(
     let ys = [(-1, 0), (-1, 1), (2, 0), (2, 1)];
     let zs = [(0, -1), (1, -1), (0, 2), (1, 2)];
     let ([ym0, ym1, yp0, yp1], [zm0, zm1, zp0, zp1]) = if G {
-        let ix = voxel_lanes(m, off);
+        let ix = row_lanes(g, off);
         let e = |(dy, dz): (isize, isize)| dy * g.step[1] + dz * g.step[2];
         (
-            load8x4::<1>(bases(g.ptr, ys.map(e), 1), &ix),
-            load8x4::<1>(bases(g.ptr, zs.map(e), 1), &ix),
+            load_rows::<1>(g, ys.map(e), &ix),
+            load_rows::<1>(g, zs.map(e), &ix),
         )
     } else {
         (
