@@ -109,28 +109,41 @@ def test_renderer_second_view_is_measured(capsys):
 
 
 def test_ctrl_c_cancels_a_render_and_the_renderer_works_after(vol, capsys):
-    """A KeyboardInterrupt during a long render comes out of the render call, and the
-    renderer renders normally afterwards (its cancel flag is cleared, its lock free).
-    That the render stops at its next tile rather than finishing is the core's
-    `Renderer::set_cancel`, tested in crates/volcast/tests/engine_edges.rs; here the
-    time it took is only reported."""
+    """A Ctrl-C (SIGINT, as `_thread.interrupt_main` delivers it) during a long render comes
+    out of the render call as KeyboardInterrupt, and the renderer renders normally afterwards
+    (its cancel flag cleared, its lock free). Another thread sends it once the first tiles are
+    reported, so it arrives while the render runs on a machine of any speed (a fixed 0.3 s
+    timer once failed to interrupt a 1.6 s render in CI, cause not found). That the render
+    stops at its next tile rather than finishing is the core's `Renderer::set_cancel`, tested
+    in crates/volcast/tests/engine_edges.rs; here the time it took is only reported."""
     import _thread
     import threading
 
     r = volcast.Renderer(engine="reference")
-    # Seconds of work: the reference engine, 1024², a quarter-voxel step, shaded.
-    timer = threading.Timer(0.3, _thread.interrupt_main)
+    started = threading.Event()
+
+    def progress(done, total):
+        if done < total:
+            started.set()
+
+    def interrupt():
+        if started.wait(timeout=60):
+            _thread.interrupt_main()
+
+    sender = threading.Thread(target=interrupt, daemon=True)
+    sender.start()
     t0 = time.perf_counter()
-    timer.start()
+    # Seconds of work: the reference engine, 1024², a quarter-voxel step, shaded.
     with pytest.raises(KeyboardInterrupt):
-        r.render(vol, size=(1024, 1024), step=0.25, shading=True)
+        r.render(vol, size=(1024, 1024), step=0.25, shading=True, progress=progress)
     took = time.perf_counter() - t0
-    timer.cancel()
+    sender.join()
+    assert started.is_set()
     small = r.render(vol, size=(24, 24))
     fresh = volcast.Renderer(engine="reference").render(vol, size=(24, 24))
     np.testing.assert_array_equal(small.to_float(), fresh.to_float())
     with capsys.disabled():
-        print(f"\n[measure] Ctrl-C 0.3 s into a long render: the call returned after {took:.2f} s")
+        print(f"\n[measure] Ctrl-C after the first tiles: the render returned after {took:.2f} s")
 
 
 @pytest.mark.parametrize("engine", ["reference", "conventional", "streaming"])
