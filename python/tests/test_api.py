@@ -112,11 +112,14 @@ def test_ctrl_c_cancels_a_render_and_the_renderer_works_after(vol, capsys):
     """A Ctrl-C (SIGINT, as `_thread.interrupt_main` delivers it) during a long render comes
     out of the render call as KeyboardInterrupt, and the renderer renders normally afterwards
     (its cancel flag cleared, its lock free). Another thread sends it once the first tiles are
-    reported, so it arrives while the render runs on a machine of any speed (a fixed 0.3 s
-    timer once failed to interrupt a 1.6 s render in CI, cause not found). That the render
-    stops at its next tile rather than finishing is the core's `Renderer::set_cancel`, tested
-    in crates/volcast/tests/engine_edges.rs; here the time it took is only reported."""
+    reported, so it arrives while the render runs on a machine of any speed. Python's own
+    SIGINT handler is put in place for the test: a process started in the background inherits
+    SIGINT ignored, and then `interrupt_main` does nothing (how this test failed in session
+    14's CI run). That the render stops at its next tile rather than finishing is the core's
+    `Renderer::set_cancel`, tested in crates/volcast/tests/engine_edges.rs; here the time it
+    took is only reported."""
     import _thread
+    import signal
     import threading
 
     r = volcast.Renderer(engine="reference")
@@ -130,14 +133,18 @@ def test_ctrl_c_cancels_a_render_and_the_renderer_works_after(vol, capsys):
         if started.wait(timeout=60):
             _thread.interrupt_main()
 
-    sender = threading.Thread(target=interrupt, daemon=True)
-    sender.start()
-    t0 = time.perf_counter()
-    # Seconds of work: the reference engine, 1024², a quarter-voxel step, shaded.
-    with pytest.raises(KeyboardInterrupt):
-        r.render(vol, size=(1024, 1024), step=0.25, shading=True, progress=progress)
-    took = time.perf_counter() - t0
-    sender.join()
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        sender = threading.Thread(target=interrupt, daemon=True)
+        sender.start()
+        t0 = time.perf_counter()
+        # Seconds of work: the reference engine, 1024², a quarter-voxel step, shaded.
+        with pytest.raises(KeyboardInterrupt):
+            r.render(vol, size=(1024, 1024), step=0.25, shading=True, progress=progress)
+        took = time.perf_counter() - t0
+        sender.join()
+    finally:
+        signal.signal(signal.SIGINT, previous)
     assert started.is_set()
     small = r.render(vol, size=(24, 24))
     fresh = volcast.Renderer(engine="reference").render(vol, size=(24, 24))
