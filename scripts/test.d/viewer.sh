@@ -8,11 +8,13 @@ if [ ! -x /usr/bin/chromium ] || [ ! -d web/node_modules/playwright-core ]; then
   exit 1
 fi
 export CARGO_TARGET_DIR=${CARGO_TARGET_DIR:-$ROOT/target}
-# The test profile (optimised, see the root Cargo.toml) is what `cargo test --workspace`
-# just built, so this is usually a no-op; it writes target/debug/volcast.
+# The test profile (optimised, see the root Cargo.toml) with the workspace's features is
+# what `cargo test --workspace` just built, so this is a no-op after it (`-p volcast-cli`
+# alone resolves other features and rebuilt the core: 2 min of CI); it writes
+# target/debug/volcast.
 if [ -z "${VOLCAST_BIN:-}" ]; then
-  echo "-- viewer: cargo build --profile test -p volcast-cli"
-  cargo build --profile test -p volcast-cli
+  echo "-- viewer: cargo build --profile test --workspace"
+  cargo build --profile test --workspace
   export VOLCAST_BIN="$CARGO_TARGET_DIR/debug/volcast"
 fi
 echo "-- viewer: node --test web/e2e/"
