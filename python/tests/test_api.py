@@ -114,8 +114,8 @@ def test_ctrl_c_cancels_a_render_and_the_renderer_works_after(vol, capsys):
     (its cancel flag cleared, its lock free). Another thread sends it once the first tiles are
     reported, so it arrives while the render runs on a machine of any speed. Python's own
     SIGINT handler is put in place for the test: a process started in the background inherits
-    SIGINT ignored, and then `interrupt_main` does nothing (how this test failed in session
-    14's CI run). That the render stops at its next tile rather than finishing is the core's
+    SIGINT ignored, and then `interrupt_main` does nothing (how it failed in session 14's
+    clean-clone runs). That the render stops at its next tile rather than finishing is the core's
     `Renderer::set_cancel`, tested in crates/volcast/tests/engine_edges.rs; here the time it
     took is only reported."""
     import _thread

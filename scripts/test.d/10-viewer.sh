@@ -9,9 +9,8 @@ if [ ! -x /usr/bin/chromium ] || [ ! -d web/node_modules/playwright-core ]; then
 fi
 export CARGO_TARGET_DIR=${CARGO_TARGET_DIR:-$ROOT/target}
 # The test profile (optimised, see the root Cargo.toml) with the workspace's features is
-# what `cargo test --workspace` just built, so this is a no-op after it (`-p volcast-cli`
-# alone resolves other features and rebuilt the core: 2 min of CI); it writes
-# target/debug/volcast.
+# what `cargo test --workspace` just built (scripts/test-all runs this suite right after
+# it), so this is a no-op there; it writes target/debug/volcast.
 if [ -z "${VOLCAST_BIN:-}" ]; then
   echo "-- viewer: cargo build --profile test --workspace"
   cargo build --profile test --workspace

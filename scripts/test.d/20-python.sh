@@ -17,7 +17,7 @@ echo "-- python: cargo fmt --check, clippy"
 (cd python && cargo fmt --check && cargo clippy --all-targets -- -D warnings)
 
 # The CLI the parity tests compare against: $VOLCAST_BIN if set; else the binary that
-# `cargo test --workspace` (run just before by scripts/test-all) built, when no source is
+# `cargo test --workspace` (run earlier by scripts/test-all) built, when no source is
 # newer than it; else a release build. Float arithmetic does not depend on the profile
 # (no fast-math), so any up-to-date build gives the same pixels.
 if [ -z "${VOLCAST_BIN:-}" ]; then
