@@ -8,13 +8,19 @@ if [ ! -x /usr/bin/chromium ] || [ ! -d web/node_modules/playwright-core ]; then
   exit 1
 fi
 export CARGO_TARGET_DIR=${CARGO_TARGET_DIR:-$ROOT/target}
-# The test profile (optimised, see the root Cargo.toml) with the workspace's features is
-# what `cargo test --workspace` just built (scripts/test-all runs this suite right after
-# it), so this is a no-op there; it writes target/debug/volcast.
+# The CLI: $VOLCAST_BIN if set; else the test-profile binary that `cargo test --workspace`
+# (run just before by scripts/test-all) built, when no source is newer than it; else a
+# test-profile build. (A `cargo build` after `cargo test` rebuilds the core: without the
+# dev-dependencies, its dependencies' features differ — 2 min of CI.)
 if [ -z "${VOLCAST_BIN:-}" ]; then
-  echo "-- viewer: cargo build --profile test --workspace"
-  cargo build --profile test --workspace
-  export VOLCAST_BIN="$CARGO_TARGET_DIR/debug/volcast"
+  BIN="$CARGO_TARGET_DIR/debug/volcast"
+  if [ -x "$BIN" ] && [ -z "$(find crates Cargo.toml Cargo.lock -newer "$BIN" -print -quit)" ]; then
+    echo "-- viewer: CLI $BIN is up to date"
+  else
+    echo "-- viewer: cargo build --profile test -p volcast-cli"
+    cargo build --profile test -p volcast-cli
+  fi
+  export VOLCAST_BIN="$BIN"
 fi
 echo "-- viewer: node --test web/e2e/"
 (cd web && node --test e2e/)
