@@ -286,8 +286,8 @@ pub fn run(config: &ScaleConfig, progress: &mut dyn FnMut(&str)) -> Result<Scale
             let leaf = slot.variant.options.leaf_size;
             // The octree's leaf ranges, plus the block mask's 4³ ranges, its bits (a byte
             // per 4³ block: one bit per 2³ sub-block) and its 8³ leaf boxes when the
-            // engine uses them.
-            let octree_bytes = {
+            // engine uses them, plus the bins' boxes the streaming engine keeps.
+            let octree_bytes = slot.bin_box_bytes() + {
                 let mut r = volcast::Renderer::new();
                 let mut b = r
                     .octree(&scene.volume, leaf)

@@ -5,7 +5,7 @@
 //! percent of a frame. Here the operations of [`RayGen::ray_at`] and
 //! [`crate::ray::sample_span`] run lane by lane in the same order (so the rays and spans
 //! are bit-identical), as loops over lanes without branches that the compiler
-//! vectorises; on a CPU with AVX-512 they are built for it.
+//! vectorises; on a CPU with AVX-512 or AVX2 they are built for it.
 
 use crate::camera::Ray;
 use crate::math::{ceil_fast, Vec3};
@@ -27,9 +27,15 @@ impl PixelRow {
     /// The row starting at pixel `(x0, y)` for the model-space box `lo`–`hi` and step `dt`.
     pub fn new(g: &RayGen, x0: u32, y: u32, (lo, hi): (Vec3, Vec3), dt: f64) -> PixelRow {
         #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx512f") {
-            // SAFETY: the CPU reported AVX-512F.
-            return unsafe { row_avx512(g, x0, y, lo, hi, dt) };
+        {
+            if std::arch::is_x86_feature_detected!("avx512f") {
+                // SAFETY: the CPU reported AVX-512F.
+                return unsafe { row_avx512(g, x0, y, lo, hi, dt) };
+            }
+            if std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: the CPU reported AVX2.
+                return unsafe { row_avx2(g, x0, y, lo, hi, dt) };
+            }
         }
         row(g, x0, y, lo, hi, dt)
     }
@@ -38,6 +44,13 @@ impl PixelRow {
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
 unsafe fn row_avx512(g: &RayGen, x0: u32, y: u32, lo: Vec3, hi: Vec3, dt: f64) -> PixelRow {
+    row(g, x0, y, lo, hi, dt)
+}
+
+/// Four lanes of f64 a vector instead of two (no FMA: the same roundings as `row`).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn row_avx2(g: &RayGen, x0: u32, y: u32, lo: Vec3, hi: Vec3, dt: f64) -> PixelRow {
     row(g, x0, y, lo, hi, dt)
 }
 
@@ -185,12 +198,17 @@ mod tests {
                 for y in 0..13 {
                     for x0 in [0, 5, 13] {
                         let (lo, hi) = v.model_bounds();
-                        // The dispatched build (AVX-512 here when the CPU has it) and the
-                        // portable one.
-                        let builds = [
+                        // The dispatched build (AVX-512 or AVX2 when the CPU has it), the
+                        // AVX2 one where the CPU has AVX2, and the portable one.
+                        let mut builds = vec![
                             PixelRow::new(&g, x0, y, (lo, hi), 0.5),
                             row(&g, x0, y, lo, hi, 0.5),
                         ];
+                        #[cfg(target_arch = "x86_64")]
+                        if std::arch::is_x86_feature_detected!("avx2") {
+                            // SAFETY: the CPU reported AVX2.
+                            builds.push(unsafe { row_avx2(&g, x0, y, lo, hi, 0.5) });
+                        }
                         for row in builds {
                             for l in 0..LANES {
                                 let x = (x0 as usize + l) as f64 + 0.5;

@@ -113,6 +113,9 @@ pub struct Geometry<'a> {
     /// The frustum scheme's bins project each 2³ group of occupied, whole leaves away
     /// from the faces as one box ([`Geometry::occupied_boxes_of_group_slab`]).
     pub merge: bool,
+    /// The bins' occupied boxes, kept between frames ([`crate::engine::bins::SlabBoxes`]):
+    /// without them the bins walk the leaves each frame.
+    pub boxes: Option<&'a crate::engine::bins::SlabBoxes>,
 }
 
 impl<'a> Geometry<'a> {
@@ -137,6 +140,7 @@ impl<'a> Geometry<'a> {
             rays: RayGen::new(volume, camera),
             tight: None,
             merge: false,
+            boxes: None,
         }
     }
 
@@ -448,11 +452,27 @@ impl Geometry<'_> {
         z: usize,
         emit: &mut impl FnMut([u32; 3], Vec3, Vec3),
     ) {
+        let s = self.spacing;
+        self.index_cells_of_leaf_slab(z, &mut |c, lo, hi| emit(c, lo.mul(s), hi.mul(s)));
+    }
+
+    /// [`Geometry::occupied_cells_of_leaf_slab`] with index-space boxes.
+    fn index_cells_of_leaf_slab(&self, z: usize, emit: &mut impl FnMut([u32; 3], Vec3, Vec3)) {
         let n = self.occ.leaves;
         for y in 0..n[1] {
             for x in 0..n[0] {
                 self.occupied_cells_of_leaf(x, y, z, emit);
             }
+        }
+    }
+
+    /// The occupied boxes of slab `z` of the bins (leaf groups when `merge`, else leaves)
+    /// with index-space boxes: `emit(cell, level, lo, hi)`.
+    pub fn index_boxes_of_slab(&self, z: usize, emit: &mut impl FnMut([u32; 3], u8, Vec3, Vec3)) {
+        if self.merge {
+            self.index_boxes_of_group_slab(z, emit);
+        } else {
+            self.index_cells_of_leaf_slab(z, &mut |c, lo, hi| emit(c, 0, lo, hi));
         }
     }
 
@@ -468,6 +488,12 @@ impl Geometry<'_> {
         z: usize,
         emit: &mut impl FnMut([u32; 3], u8, Vec3, Vec3),
     ) {
+        let s = self.spacing;
+        self.index_boxes_of_group_slab(z, &mut |c, l, lo, hi| emit(c, l, lo.mul(s), hi.mul(s)));
+    }
+
+    /// [`Geometry::occupied_boxes_of_group_slab`] with index-space boxes.
+    fn index_boxes_of_group_slab(&self, z: usize, emit: &mut impl FnMut([u32; 3], u8, Vec3, Vec3)) {
         let n = self.occ.leaves;
         for y in 0..n[1].div_ceil(MERGE_SIDE) {
             for x in 0..n[0].div_ceil(MERGE_SIDE) {
@@ -476,7 +502,7 @@ impl Geometry<'_> {
         }
     }
 
-    /// The group of `2^level` leaves a side from leaf `first` (see
+    /// The group of `2^level` leaves a side from leaf `first`, index-space boxes (see
     /// [`Geometry::occupied_boxes_of_group_slab`]).
     fn group(&self, level: u8, first: [usize; 3], emit: &mut impl FnMut([u32; 3], u8, Vec3, Vec3)) {
         let n = self.occ.leaves;
@@ -507,7 +533,7 @@ impl Geometry<'_> {
             let last = c.map(|f| f + side as u32 - 1);
             let (lo, _) = self.cell_box(0, c).expect("an inner leaf");
             let (_, hi) = self.cell_box(0, last).expect("an inner leaf");
-            emit(c, level, lo.mul(self.spacing), hi.mul(self.spacing));
+            emit(c, level, lo, hi);
             return;
         }
         let h = side / 2;
@@ -524,7 +550,7 @@ impl Geometry<'_> {
     /// The grid cells of real leaf `(x, y, z)` (itself and the ghost cells beside it at the
     /// volume's faces: a real leaf's grid cell is one more, and the ghost cells 0 and
     /// n + 1 share the occupancy of the first and last real leaves) with a non-empty
-    /// (clipped, narrowed) box, if it is occupied.
+    /// (clipped, narrowed) index-space box, if it is occupied.
     fn occupied_cells_of_leaf(
         &self,
         x: usize,
@@ -552,7 +578,7 @@ impl Geometry<'_> {
             for &cy in &gy[..ny] {
                 for &cx in &gx[..nx] {
                     if let Some((lo, hi)) = self.leaf_cell_box([cx, cy, cz]) {
-                        emit([cx, cy, cz], lo.mul(self.spacing), hi.mul(self.spacing));
+                        emit([cx, cy, cz], lo, hi);
                     }
                 }
             }

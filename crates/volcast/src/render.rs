@@ -7,6 +7,7 @@ use std::time::Instant;
 use crate::camera::Camera;
 use crate::classify::ClassificationTable;
 use crate::engine;
+use crate::engine::bins::SlabBoxes;
 use crate::frame::Frame;
 use crate::kernel::blocks::BLOCK_SIZE;
 use crate::kernel::{BlockMask, KernelContext, KernelTables, VolumeLayout};
@@ -56,6 +57,24 @@ struct OccCache {
     occ: Arc<Occupancy>,
 }
 
+/// The bins' boxes of one occupancy and block mask (whose leaf boxes narrow them).
+struct BoxCache {
+    occ: Weak<Occupancy>,
+    blocks: Option<Weak<BlockMask>>,
+    boxes: Arc<SlabBoxes>,
+}
+
+impl BoxCache {
+    fn is_for(&self, occ: &Arc<Occupancy>, blocks: Option<&Arc<BlockMask>>) -> bool {
+        Weak::ptr_eq(&self.occ, &Arc::downgrade(occ))
+            && match (&self.blocks, blocks) {
+                (None, None) => true,
+                (Some(w), Some(m)) => Weak::ptr_eq(w, &Arc::downgrade(m)),
+                _ => false,
+            }
+    }
+}
+
 /// Renders scenes; keeps thread pools and acceleration structures (octree, its
 /// classification, the kernel's volume layout) between calls, so a new view of the same
 /// volume costs only the frame and a new transfer function only a re-classification.
@@ -67,6 +86,8 @@ pub struct Renderer {
     occ: Option<OccCache>,
     blocks: Option<(Weak<MinMaxOctree>, ClassKey, bool, Arc<BlockMask>)>,
     layout: Option<(bool, usize, Arc<VolumeLayout>)>,
+    /// The streaming engine's bins' boxes, of this occupancy and block mask.
+    boxes: Option<BoxCache>,
     /// The kernel's classification and lighting tables of the last frame.
     tables: Option<KernelTables>,
     cancel: Option<Arc<AtomicBool>>,
@@ -107,6 +128,11 @@ impl<'a> TileReport<'a> {
 impl Renderer {
     pub fn new() -> Renderer {
         Renderer::default()
+    }
+
+    /// Bytes of the streaming engine's kept bin boxes (0 before a frame needed them).
+    pub fn bin_box_bytes(&self) -> usize {
+        self.boxes.as_ref().map_or(0, |c| c.boxes.bytes())
     }
 
     /// Reports progress of the following renders: `(tiles done, tiles in the frame)`
@@ -282,6 +308,12 @@ impl Renderer {
         } else {
             None
         };
+        let mut boxes = self
+            .boxes
+            .as_ref()
+            .filter(|c| c.is_for(&occ, blocks.as_ref()))
+            .map(|c| c.boxes.clone());
+        let key = (Arc::downgrade(&occ), blocks.as_ref().map(Arc::downgrade));
         let kernel = kernel.with_blocks(blocks);
         let setup_ms = setup.elapsed().as_secs_f64() * 1e3;
         let (frame, mut stats) = match options.engine {
@@ -293,7 +325,16 @@ impl Renderer {
                     )
                 })?
             }
-            _ => engine::streaming::render(scene, camera, options, &occ, &kernel, stop, progress)?,
+            _ => {
+                let out = engine::streaming::render(
+                    scene, camera, options, &occ, &kernel, stop, progress, &mut boxes,
+                )?;
+                if let Some(boxes) = boxes {
+                    let (occ, blocks) = key;
+                    self.boxes = Some(BoxCache { occ, blocks, boxes });
+                }
+                out
+            }
         };
         stats.setup_ms = setup_ms;
         Ok((frame, stats))

@@ -580,3 +580,70 @@ fn every_engine_reports_each_finished_tile_once() {
         }
     }
 }
+
+/// The bins' boxes a renderer keeps between frames follow what they depend on: every
+/// frame of one renderer — new cameras, merging and leaf boxes switched, the block mask
+/// off and on, a new transfer function — is bit for bit the frame of a fresh renderer.
+#[test]
+fn kept_bin_boxes_follow_the_options_and_the_classification() {
+    let v = Arc::new(shepp_logan(48));
+    let mut kept = Renderer::new();
+    let base = opts(EngineKind::Streaming);
+    let steps = [
+        (30.0, base.clone(), "shepp-logan"),
+        (75.0, base.clone(), "shepp-logan"),
+        (
+            75.0,
+            RenderOptions {
+                merged_leaves: false,
+                ..base.clone()
+            },
+            "shepp-logan",
+        ),
+        (
+            140.0,
+            RenderOptions {
+                leaf_boxes: false,
+                ..base.clone()
+            },
+            "shepp-logan",
+        ),
+        (
+            140.0,
+            RenderOptions {
+                block_mask: false,
+                ..base.clone()
+            },
+            "shepp-logan",
+        ),
+        (200.0, base.clone(), "shepp-logan"),
+        (200.0, base.clone(), "ramp"),
+        (
+            260.0,
+            RenderOptions {
+                sub_blocks: false,
+                ..base.clone()
+            },
+            "ramp",
+        ),
+    ];
+    let mut boxes_kept = 0;
+    for (az, o, tf) in steps {
+        let tf = match tf {
+            "ramp" => ramp_tf(),
+            name => preset(name).unwrap(),
+        };
+        let scene = Scene::new(v.clone(), tf);
+        let orbit = Orbit {
+            azimuth_deg: az,
+            elevation_deg: 20.0,
+            ..Orbit::default()
+        };
+        let cam = Camera::orbit(&v, &orbit, 64, 48).unwrap();
+        let (got, _) = kept.render(&scene, &cam, &o).unwrap();
+        let (want, _) = Renderer::new().render(&scene, &cam, &o).unwrap();
+        assert_eq!(got.pixels(), want.pixels(), "azimuth {az}, {o:?}");
+        boxes_kept += (kept.bin_box_bytes() > 0) as usize;
+    }
+    assert_eq!(boxes_kept, 8, "every frame projected kept boxes");
+}

@@ -25,7 +25,7 @@ use crate::tiles::Tile;
 pub const MARGIN_PX: f64 = 0.01;
 
 /// One occupied leaf's place on the image and along the rays.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Footprint {
     /// Traversal-grid cell (for the refining hash); of a merged group, the first of the
     /// cells the box stands for.
@@ -329,16 +329,88 @@ impl View {
                 }
             }
         };
-        if g.merge {
-            g.occupied_boxes_of_group_slab(z, &mut each);
-        } else {
-            g.occupied_cells_of_leaf_slab(z, &mut |cell, lo, hi| each(cell, 0, lo, hi));
+        let s = g.spacing;
+        match g.boxes {
+            Some(b) => {
+                debug_assert!(b.fits(g), "boxes of another occupancy or merging");
+                for x in &b.slabs[z] {
+                    let [lo, hi] = [x.lo, x.hi].map(|c| Vec3::from(c.map(f64::from)).mul(s));
+                    each(x.cell, x.merged, lo, hi);
+                }
+            }
+            None => g.index_boxes_of_slab(z, &mut |c, l, lo, hi| each(c, l, lo.mul(s), hi.mul(s))),
         }
         Slab {
             z,
             seen,
             straddling,
         }
+    }
+}
+
+/// The occupied boxes the bins project, slab by slab: the walk over the leaves (their
+/// occupancy, leaf boxes and merged groups) is the same for every camera, so a
+/// [`crate::Renderer`] keeps its result between frames (an extra walk measured 0.3–2.5 %
+/// of a 256² frame, session 15).
+pub struct SlabBoxes {
+    slabs: Vec<Vec<SlabBox>>,
+    merge: bool,
+    tight: bool,
+    leaves: [usize; 3],
+}
+
+/// One box: its grid cell (a merged group's first), its merge level and its index-space
+/// corners, whole or half voxels (exact in f32 below 2^23 voxels a side).
+struct SlabBox {
+    cell: [u32; 3],
+    merged: u8,
+    lo: [f32; 3],
+    hi: [f32; 3],
+}
+
+impl SlabBoxes {
+    /// Walks the leaves of `g` (its occupancy, leaf boxes and merging; not its camera).
+    pub fn build(g: &Geometry) -> SlabBoxes {
+        let f = |v: Vec3| v.to_array().map(|c| c as f32);
+        let slabs = (0..view_slabs(g))
+            .map(|z| {
+                let mut boxes = Vec::new();
+                g.index_boxes_of_slab(z, &mut |cell, merged, lo, hi| {
+                    boxes.push(SlabBox {
+                        cell,
+                        merged,
+                        lo: f(lo),
+                        hi: f(hi),
+                    })
+                });
+                boxes.shrink_to_fit();
+                boxes
+            })
+            .collect();
+        SlabBoxes {
+            slabs,
+            merge: g.merge,
+            tight: g.tight.is_some(),
+            leaves: g.occ.leaves,
+        }
+    }
+
+    /// Whether these are the boxes of `g`'s leaves as `g` groups them (the caller keys
+    /// them by occupancy and leaf boxes).
+    pub fn fits(&self, g: &Geometry) -> bool {
+        self.merge == g.merge
+            && self.tight == g.tight.is_some()
+            && self.leaves == g.occ.leaves
+            && self.slabs.len() == view_slabs(g)
+    }
+
+    /// Bytes held (for the memory accounting).
+    pub fn bytes(&self) -> usize {
+        self.slabs
+            .iter()
+            .map(|s| s.capacity() * std::mem::size_of::<SlabBox>())
+            .sum::<usize>()
+            + self.slabs.capacity() * std::mem::size_of::<Vec<SlabBox>>()
     }
 }
 
@@ -544,6 +616,42 @@ mod tests {
             .unwrap(),
         );
         cams
+    }
+
+    /// Bins projected from kept boxes are the bins of a walk over the leaves: the same
+    /// footprints per tile in the same order, and the same straddlers, merged or not.
+    #[test]
+    fn kept_boxes_give_the_walked_bins() {
+        let (v, occ) = volume_with_ball(0.3);
+        let mut compared = 0;
+        for cam in cameras(&v) {
+            for merge in [false, true] {
+                let mut g = Geometry::new(&v, &occ, &cam, 1.0);
+                g.merge = merge;
+                let side = 16;
+                let tiles = tiles_in_z_order(cam.width(), cam.height(), side).unwrap();
+                let walked = Bins::build(&g, &tiles, side);
+                let boxes = SlabBoxes::build(&g);
+                assert!(boxes.fits(&g));
+                g.merge = !merge;
+                assert!(!boxes.fits(&g), "boxes of the other grouping");
+                g.merge = merge;
+                g.boxes = Some(&boxes);
+                let kept = Bins::build(&g, &tiles, side);
+                for i in 0..tiles.len() {
+                    assert_eq!(
+                        kept.of_tile(i),
+                        walked.of_tile(i),
+                        "tile {i}, merge {merge}"
+                    );
+                    compared += kept.of_tile(i).len();
+                }
+                let k: Vec<_> = kept.straddling.iter().map(|(f, b)| (*f, *b)).collect();
+                let w: Vec<_> = walked.straddling.iter().map(|(f, b)| (*f, *b)).collect();
+                assert_eq!(k, w);
+            }
+        }
+        assert!(compared > 1000, "{compared} footprints compared");
     }
 
     /// A point on the ray through pixel position (x, y) projects back onto (x, y).

@@ -161,6 +161,11 @@ impl<'a> FramePlan<'a> {
         })
     }
 
+    /// Whether producing projects the occupied leaves into bins (the frustum scheme).
+    pub fn uses_bins(&self) -> bool {
+        self.k.k > 1 && !self.geo.occ.is_empty() && self.scheme == Approximation::Frustum
+    }
+
     /// Produces the sample ranges of every pixel ray of tile `index` into `work`.
     pub fn produce(&self, index: usize, work: &mut TileWork, scratch: &mut Scratch) {
         let tile = self.tiles[index];

@@ -11,9 +11,10 @@
 
 use std::sync::atomic::AtomicBool;
 use std::sync::mpsc::{sync_channel, Receiver, SyncSender};
-use std::sync::Mutex;
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
+use super::bins::SlabBoxes;
 use super::tile_sink::TileSink;
 use crate::camera::Camera;
 use crate::engine::plan::{consume, Counters, FramePlan, Scratch};
@@ -48,7 +49,10 @@ fn ms(d: Duration) -> f64 {
     d.as_secs_f64() * 1e3
 }
 
-/// Renders one frame with the streaming engine.
+/// Renders one frame with the streaming engine. `boxes`: the bins' occupied boxes of
+/// `occ` and the kernel's block mask from an earlier frame, if any (replaced when they do
+/// not fit this frame's grouping).
+#[allow(clippy::too_many_arguments)] // the conventional engine's seven, and the boxes
 pub fn render(
     scene: &Scene,
     camera: &Camera,
@@ -57,6 +61,7 @@ pub fn render(
     kernel: &KernelContext,
     stop: Option<&AtomicBool>,
     progress: Option<Progress>,
+    boxes: &mut Option<Arc<SlabBoxes>>,
 ) -> Result<(Frame, Stats), VolcastError> {
     let start = Instant::now();
     let mut plan = FramePlan::new(scene, camera, options, occ, true)?;
@@ -64,6 +69,19 @@ pub fn render(
         plan.geo.tight = kernel.leaf_boxes_for(occ);
     }
     plan.geo.merge = options.merged_leaves;
+    // The bins' boxes of the last frame, if they are this frame's; else walked once here
+    // and handed back for the next frame (only when this frame projects boxes).
+    let walked = plan
+        .uses_bins()
+        .then(|| match boxes.as_ref().filter(|b| b.fits(&plan.geo)) {
+            Some(b) => b.clone(),
+            None => {
+                let b = Arc::new(SlabBoxes::build(&plan.geo));
+                *boxes = Some(b.clone());
+                b
+            }
+        });
+    plan.geo.boxes = walked.as_deref();
     let workers = options.threads.unwrap_or_else(default_threads);
     // Workers copy each finished tile straight into the frame: no tile keeps a buffer
     // of its own until the frame is done.
