@@ -191,8 +191,8 @@ pub struct EngineArgs {
     /// leaf: on or off.
     #[arg(long, value_name = "on|off")]
     pub leaf_boxes: Option<String>,
-    /// The producer projects each 2³ group of occupied, whole leaves as one box: on or
-    /// off.
+    /// The producer projects each 4³ or 2³ group of occupied, whole leaves as one box:
+    /// on or off.
     #[arg(long, value_name = "on|off")]
     pub merged_leaves: Option<String>,
     /// Size of the refining table as a power of two.

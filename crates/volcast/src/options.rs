@@ -182,8 +182,8 @@ pub struct RenderOptions {
     /// The producer tests each 8³ leaf's box of kept sub-blocks instead of the whole
     /// leaf (with the block mask; producer.rs).
     pub leaf_boxes: bool,
-    /// The frustum scheme projects a 2³ group of occupied, whole leaves as one box
-    /// (producer.rs): the same rays meet it, with an eighth of the footprints.
+    /// The frustum scheme projects a 4³ or 2³ group of occupied, whole leaves as one box
+    /// (producer.rs): the same rays meet it, with a fraction of the footprints.
     pub merged_leaves: bool,
     /// The bricked copy (`bricked`) allocated on transparent huge pages (Linux;
     /// kernel/huge_pages.rs). The linear layout reads the volume's own pages as they are.

@@ -110,8 +110,8 @@ pub struct Geometry<'a> {
     /// The frustum tests then see that box instead of the whole leaf (exact: samples
     /// outside it are dropped by the mask anyway).
     pub tight: Option<&'a [LeafBox]>,
-    /// The frustum scheme's bins project each 2³ group of occupied, whole leaves away
-    /// from the faces as one box ([`Geometry::occupied_boxes_of_group_slab`]).
+    /// The frustum scheme's bins project each 4³ or 2³ group of occupied, whole leaves
+    /// away from the faces as one box ([`Geometry::occupied_boxes_of_group_slab`]).
     pub merge: bool,
     /// The bins' occupied boxes, kept between frames ([`crate::engine::bins::SlabBoxes`]):
     /// without them the bins walk the leaves each frame.
@@ -433,8 +433,9 @@ pub fn project(lo: Vec3, hi: Vec3, o: Vec3, d: Vec3) -> (f64, f64) {
 }
 
 /// Levels of leaf groups the frustum scheme may merge: groups up to `2^MERGE_LEVELS`
-/// leaves a side.
-pub const MERGE_LEVELS: u8 = 1;
+/// leaves a side (4³ groups, else 2³: 1.004–1.028 faster frames than 2³ alone, the same
+/// samples, session 15).
+pub const MERGE_LEVELS: u8 = 2;
 /// Leaves a side of the largest group, and of a slab of them.
 pub const MERGE_SIDE: usize = 1 << MERGE_LEVELS;
 

@@ -35,8 +35,8 @@ pub struct Stats {
     pub k_used: u32,
     /// Subtile frusta traversed (the conservative approximation).
     pub frusta_traversed: u64,
-    /// Boxes the frustum scheme projected this frame: occupied leaves, or 2³ groups of
-    /// them with merged leaves.
+    /// Boxes the frustum scheme projected this frame: occupied leaves, or 4³ and 2³
+    /// groups of them with merged leaves.
     pub footprints: u64,
     /// "per-ray", "frustum" or "corners".
     pub approximation: String,

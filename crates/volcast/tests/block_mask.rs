@@ -193,8 +193,8 @@ fn leaf_boxes_keep_every_evaluated_sample() {
     }
 }
 
-/// Merged leaves (`RenderOptions::merged_leaves`): the frustum scheme projects a 2³ group
-/// of occupied, whole leaves as one box, the union of the eight, so every ray still gets
+/// Merged leaves (`RenderOptions::merged_leaves`): the frustum scheme projects a 4³ or 2³
+/// group of occupied, whole leaves as one box, the union of its leaves, so every ray still gets
 /// every sample of its occupied leaves: with and without merging (and with leaf boxes on
 /// or off) the same samples are evaluated and the frames agree, on every SIMD path,
 /// while fewer boxes are projected.

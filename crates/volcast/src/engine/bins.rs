@@ -760,6 +760,23 @@ mod tests {
         assert!(merged > 0, "the ball holds whole groups of leaves");
     }
 
+    /// The same with a ball large enough for whole 4³ groups of leaves.
+    #[test]
+    fn merged_groups_of_four_hold_every_leaf_a_pixel_ray_meets() {
+        let (v, occ) = volume_with_ball(0.6);
+        assert!(check_candidates(&v, &occ, true) > 0);
+        let cam = &cameras(&v)[0];
+        let mut g = Geometry::new(&v, &occ, cam, 1.0);
+        g.merge = true;
+        let tiles = tiles_in_z_order(cam.width(), cam.height(), 16).unwrap();
+        let bins = Bins::build(&g, &tiles, 16);
+        let fours = (0..tiles.len())
+            .flat_map(|i| bins.of_tile(i).iter())
+            .filter(|f| f.merged == 2)
+            .count();
+        assert!(fours > 0, "no 4³ group was merged");
+    }
+
     /// Checks every camera's candidates; returns how many merged footprints it met.
     fn check_candidates(v: &Volume, occ: &Occupancy, merge: bool) -> usize {
         let mut straddled = false;
