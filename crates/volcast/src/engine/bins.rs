@@ -222,6 +222,23 @@ impl Filing {
 
     /// Files the footprints of chunk `c` (tiles `c·per..(c + 1)·per` of the order).
     fn chunk(&self, c: usize, per: usize) -> Chunk {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU reported AVX2.
+            return unsafe { self.chunk_avx2(c, per) };
+        }
+        self.chunk_portable(c, per)
+    }
+
+    /// [`Filing::chunk`] built for AVX2 (the same operations: no FMA).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn chunk_avx2(&self, c: usize, per: usize) -> Chunk {
+        self.chunk_portable(c, per)
+    }
+
+    #[inline(always)]
+    fn chunk_portable(&self, c: usize, per: usize) -> Chunk {
         let first = c * per;
         let count = per.min(self.tiles - first);
         let r = self.rects[c];
@@ -302,6 +319,24 @@ impl View {
     /// The footprints of the occupied leaves in slab `z` (a slab of leaf groups when
     /// leaves are merged).
     fn slab(&self, g: &Geometry, z: usize) -> Slab {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU reported AVX2.
+            return unsafe { self.slab_avx2(g, z) };
+        }
+        self.slab_portable(g, z)
+    }
+
+    /// [`View::slab`] built for AVX2 (the same operations, no FMA: the same footprints;
+    /// 1.005–1.022 faster frames on Zen 3, session 15).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn slab_avx2(&self, g: &Geometry, z: usize) -> Slab {
+        self.slab_portable(g, z)
+    }
+
+    #[inline(always)]
+    fn slab_portable(&self, g: &Geometry, z: usize) -> Slab {
         let (w, h) = (self.w, self.h);
         let (mut seen, mut straddling) = (Vec::new(), Vec::new());
         let mut each = |cell: [u32; 3], merged: u8, lo: Vec3, hi: Vec3| {
@@ -507,6 +542,7 @@ impl Projector {
         }
     }
 
+    #[inline(always)]
     fn rect(&self, lo: Vec3, hi: Vec3) -> Seen {
         // The three forms at the eight corners (bit a of k: the high side on axis a).
         let mut v = [[0.0f64; 8]; 3];
@@ -652,6 +688,44 @@ mod tests {
             }
         }
         assert!(compared > 1000, "{compared} footprints compared");
+    }
+
+    /// The AVX2 build of projecting and filing gives the portable build's footprints, bit
+    /// for bit.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn avx2_bins_are_the_portable_bins() {
+        if !std::arch::is_x86_feature_detected!("avx2") {
+            return;
+        }
+        let (v, occ) = volume_with_ball(0.6);
+        let mut slabs = 0;
+        for cam in cameras(&v) {
+            for merge in [false, true] {
+                let mut g = Geometry::new(&v, &occ, &cam, 1.0);
+                g.merge = merge;
+                let view = View::new(&g);
+                let mut leaves = Vec::new();
+                for z in 0..view_slabs(&g) {
+                    let a = view.slab_portable(&g, z);
+                    // SAFETY: the CPU reported AVX2.
+                    let b = unsafe { view.slab_avx2(&g, z) };
+                    assert_eq!(a.seen, b.seen, "slab {z}");
+                    assert_eq!(a.straddling, b.straddling, "slab {z}");
+                    leaves.extend(a.seen);
+                    slabs += 1;
+                }
+                let tiles = tiles_in_z_order(cam.width(), cam.height(), 16).unwrap();
+                let filing = Filing::new(leaves, &view, &tiles, 16);
+                for c in 0..tiles.len().div_ceil(CHUNK_TILES) {
+                    let a = filing.chunk_portable(c, CHUNK_TILES);
+                    // SAFETY: as above.
+                    let b = unsafe { filing.chunk_avx2(c, CHUNK_TILES) };
+                    assert_eq!((a.start, a.items), (b.start, b.items), "chunk {c}");
+                }
+            }
+        }
+        assert!(slabs > 20);
     }
 
     /// A point on the ray through pixel position (x, y) projects back onto (x, y).
