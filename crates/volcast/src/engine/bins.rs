@@ -337,32 +337,10 @@ impl View {
 
     #[inline(always)]
     fn slab_portable(&self, g: &Geometry, z: usize) -> Slab {
-        let (w, h) = (self.w, self.h);
-        let (mut seen, mut straddling) = (Vec::new(), Vec::new());
-        let mut each = |cell: [u32; 3], merged: u8, lo: Vec3, hi: Vec3| {
-            let depth = match (self.apex, self.ortho_dir) {
-                (Some(e), _) => apex_depth(e, lo, hi),
-                (None, Some(d)) => project(lo, hi, Vec3::ZERO, d),
-                (None, None) => unreachable!("a camera is perspective or orthographic"),
-            };
-            let f = Footprint {
-                cell,
-                merged,
-                px: [0, w - 1],
-                py: [0, h - 1],
-                depth,
-            };
-            match self.proj.rect(lo, hi) {
-                Seen::Behind => {}
-                Seen::Straddles => straddling.push((f, [lo, hi])),
-                Seen::At(r) => {
-                    if let (Some(px), Some(py)) =
-                        (pixel_range(r[0], r[2], w), pixel_range(r[1], r[3], h))
-                    {
-                        seen.push(Footprint { px, py, ..f });
-                    }
-                }
-            }
+        let mut slab = Slab {
+            z,
+            seen: Vec::new(),
+            straddling: Vec::new(),
         };
         let s = g.spacing;
         match g.boxes {
@@ -370,15 +348,43 @@ impl View {
                 debug_assert!(b.fits(g), "boxes of another occupancy or merging");
                 for x in &b.slabs[z] {
                     let [lo, hi] = [x.lo, x.hi].map(|c| Vec3::from(c.map(f64::from)).mul(s));
-                    each(x.cell, x.merged, lo, hi);
+                    self.project_box(&mut slab, x.cell, x.merged, lo, hi);
                 }
             }
-            None => g.index_boxes_of_slab(z, &mut |c, l, lo, hi| each(c, l, lo.mul(s), hi.mul(s))),
+            None => g.index_boxes_of_slab(z, &mut |c, l, lo, hi| {
+                self.project_box(&mut slab, c, l, lo.mul(s), hi.mul(s))
+            }),
         }
-        Slab {
-            z,
-            seen,
-            straddling,
+        slab
+    }
+
+    /// Adds the footprint of the model-space box `lo`–`hi` to `slab` (inlined into the
+    /// AVX2 build of [`View::slab`], where a closure was not).
+    #[inline(always)]
+    fn project_box(&self, slab: &mut Slab, cell: [u32; 3], merged: u8, lo: Vec3, hi: Vec3) {
+        let (w, h) = (self.w, self.h);
+        let depth = match (self.apex, self.ortho_dir) {
+            (Some(e), _) => apex_depth(e, lo, hi),
+            (None, Some(d)) => project(lo, hi, Vec3::ZERO, d),
+            (None, None) => unreachable!("a camera is perspective or orthographic"),
+        };
+        let f = Footprint {
+            cell,
+            merged,
+            px: [0, w - 1],
+            py: [0, h - 1],
+            depth,
+        };
+        match self.proj.rect(lo, hi) {
+            Seen::Behind => {}
+            Seen::Straddles => slab.straddling.push((f, [lo, hi])),
+            Seen::At(r) => {
+                if let (Some(px), Some(py)) =
+                    (pixel_range(r[0], r[2], w), pixel_range(r[1], r[3], h))
+                {
+                    slab.seen.push(Footprint { px, py, ..f });
+                }
+            }
         }
     }
 }
@@ -492,6 +498,7 @@ const EMPTY: Footprint = Footprint {
 
 /// The pixels (inclusive, clamped to `0..n`) whose centres `p + 0.5` lie within
 /// [`MARGIN_PX`] of `[a, b]`; `None` when there are none.
+#[inline]
 fn pixel_range(a: f64, b: f64, n: u32) -> Option<[u32; 2]> {
     let lo = ceil_fast(a - MARGIN_PX - 0.5).max(0.0);
     let hi = floor_fast(b + MARGIN_PX - 0.5).min(n as f64 - 1.0);
