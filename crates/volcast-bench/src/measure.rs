@@ -82,12 +82,12 @@ impl Slot {
         self.error.is_none()
     }
 
-    /// Renders once and times it; on error marks the slot unavailable.
     /// Bytes of the bins' boxes the renderer keeps between frames (streaming engine).
     pub fn bin_box_bytes(&self) -> u64 {
         self.renderer.bin_box_bytes() as u64
     }
 
+    /// Renders once and times it; on error marks the slot unavailable.
     pub fn render(&mut self, scene: &Scene, camera: &Camera) -> Option<(Frame, Sample)> {
         if self.error.is_some() {
             return None;

@@ -180,7 +180,7 @@ impl<'a> FramePlan<'a> {
         let k = self.k.k;
         // With the frustum scheme a ray is set up only when its subtile has work: the
         // pixels of empty subtiles (often most of a tile) stay transparent unvisited.
-        let lazy = k > 1 && !g.occ.is_empty() && self.scheme == Approximation::Frustum;
+        let lazy = self.uses_bins();
         let pixels = (tile.w * tile.h) as usize;
         if lazy && work.rays.len() == pixels {
             // The records of the last tile, marked "no work": a ray is set up only where
