@@ -265,6 +265,8 @@ impl<'a> FramePlan<'a> {
                 if lazy && scratch.intervals.is_empty() && scratch.footprints.is_empty() {
                     continue;
                 }
+                // Looked up once a subtile, not once a pixel.
+                let bins = binned.then(|| self.bins());
                 for py in y0..y1 {
                     // Rays are set up eight pixels of the row at a time (`PixelRow`), on
                     // the first pixel of each eight that needs one.
@@ -291,10 +293,7 @@ impl<'a> FramePlan<'a> {
                             rw.span = r.spans[l];
                         }
                         let Some(span) = rw.span else { continue };
-                        let off = match binned {
-                            true => self.bins().offset(rw.ray.origin),
-                            false => 0.0,
-                        };
+                        let off = bins.map_or(0.0, |b| b.offset(rw.ray.origin));
                         let first = work.ranges.len();
                         if binned {
                             let at = [px - x0, py - y0];
