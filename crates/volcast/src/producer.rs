@@ -111,7 +111,7 @@ pub struct Geometry<'a> {
     /// outside it are dropped by the mask anyway).
     pub tight: Option<&'a [LeafBox]>,
     /// The frustum scheme's bins project each 4³ or 2³ group of occupied, whole leaves
-    /// away from the faces as one box ([`Geometry::occupied_boxes_of_group_slab`]).
+    /// away from the faces as one box ([`Geometry::index_boxes_of_slab`]).
     pub merge: bool,
     /// The bins' occupied boxes, kept between frames ([`crate::engine::bins::SlabBoxes`]):
     /// without them the bins walk the leaves each frame.
@@ -483,17 +483,7 @@ impl Geometry<'_> {
     /// leaves are all occupied and whole (no leaf box narrows them) comes as one box:
     /// `emit(cell, l, lo, hi)` with `cell` its first leaf's grid cell (l = 0: one grid
     /// cell). Its box is the union of its leaves', so every ray that meets one of them
-    /// meets it, and dense regions cost a fraction of the footprints.
-    pub fn occupied_boxes_of_group_slab(
-        &self,
-        z: usize,
-        emit: &mut impl FnMut([u32; 3], u8, Vec3, Vec3),
-    ) {
-        let s = self.spacing;
-        self.index_boxes_of_group_slab(z, &mut |c, l, lo, hi| emit(c, l, lo.mul(s), hi.mul(s)));
-    }
-
-    /// [`Geometry::occupied_boxes_of_group_slab`] with index-space boxes.
+    /// meets it, and dense regions cost a fraction of the footprints. Index-space boxes.
     fn index_boxes_of_group_slab(&self, z: usize, emit: &mut impl FnMut([u32; 3], u8, Vec3, Vec3)) {
         let n = self.occ.leaves;
         for y in 0..n[1].div_ceil(MERGE_SIDE) {
@@ -504,7 +494,7 @@ impl Geometry<'_> {
     }
 
     /// The group of `2^level` leaves a side from leaf `first`, index-space boxes (see
-    /// [`Geometry::occupied_boxes_of_group_slab`]).
+    /// [`Geometry::index_boxes_of_group_slab`]).
     fn group(&self, level: u8, first: [usize; 3], emit: &mut impl FnMut([u32; 3], u8, Vec3, Vec3)) {
         let n = self.occ.leaves;
         let side = 1usize << level;

@@ -31,7 +31,7 @@ pub struct Footprint {
     /// cells the box stands for.
     pub cell: [u32; 3],
     /// The box is a group of `2^merged` leaves a side
-    /// ([`Geometry::occupied_boxes_of_group_slab`]); 0: one grid cell.
+    /// ([`Geometry::index_boxes_of_slab`]); 0: one grid cell.
     pub merged: u8,
     /// Pixel columns and rows (inclusive) whose centre rays may meet the box.
     pub px: [u32; 2],
