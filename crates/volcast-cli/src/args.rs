@@ -219,7 +219,7 @@ pub struct EngineArgs {
     /// Software prefetch of upcoming bricks: on or off.
     #[arg(long, value_name = "on|off")]
     pub prefetch: Option<String>,
-    /// Tile assignment: dynamic (a shared queue, default) or static (Z order, the paper).
+    /// Tile assignment: dynamic (each thread its own run of the Z order, taking from the others' when done; default) or static (Z order, the paper).
     #[arg(long, value_name = "static|dynamic")]
     pub assignment: Option<String>,
     /// Pipeline: split (producer and consumer threads) or fused.

@@ -35,7 +35,8 @@ impl EngineKind {
 pub enum Assignment {
     /// Round-robin in Z (Morton) order, fixed before the frame (the paper).
     StaticZOrder,
-    /// Workers take the next tile from a shared queue.
+    /// Each worker walks its own contiguous run of the Z order, then takes tiles from the
+    /// far end of the others' (`tiles::TileQueue`).
     Dynamic,
 }
 

@@ -1,8 +1,9 @@
 //! The image cut into square tiles, visited in Z (Morton) order, and how tiles go to
 //! workers: statically (tile `i` of the Morton order to worker `i mod n`, the paper's
-//! scheme) or dynamically (workers take the next tile from a shared counter).
+//! scheme) or dynamically (each worker walks its own contiguous run of the Morton order
+//! and then takes tiles from the far end of the others' runs).
 
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicU64, Ordering};
 
 use crate::options::Assignment;
 use crate::VolcastError;
@@ -76,20 +77,35 @@ pub fn tiles_in_z_order(width: u32, height: u32, tile: u32) -> Result<Vec<Tile>,
 }
 
 /// Hands out tile indices (into the Morton order) to `workers` workers.
+///
+/// Dynamic assignment gives each worker its own contiguous run of the Morton order
+/// (worker `w` starts at tile `w·count/workers`) and lets a worker whose run is done take
+/// tiles from the far end of the run with the most left. Why not one shared counter: with
+/// a counter the workers interleave, so each core's next tile is rarely a neighbour of
+/// its last, and neighbouring tiles read many of the same cache lines (a line holds 64
+/// voxels along x; a tile's rays cover about 24). Measured against the shared counter
+/// (session 16, Zen 3, `engine_bench` in-process A/B, median of 5 runs): frames 0.996 / 1.031
+/// / 1.010 / 1.012 as fast on foot / aneurism / engine / fuel.
 pub struct TileQueue {
     assignment: Assignment,
     count: usize,
     workers: usize,
-    next: AtomicUsize,
+    /// Per worker, its run's next and end tile packed as `next << 32 | end`.
+    runs: Vec<AtomicU64>,
 }
 
 impl TileQueue {
     pub fn new(assignment: Assignment, count: usize, workers: usize) -> TileQueue {
+        let workers = workers.max(1);
+        let count = count.min(u32::MAX as usize);
+        let bound = |w: usize| (w * count / workers) as u64;
         TileQueue {
             assignment,
             count,
-            workers: workers.max(1),
-            next: AtomicUsize::new(0),
+            workers,
+            runs: (0..workers)
+                .map(|w| AtomicU64::new(bound(w) << 32 | bound(w + 1)))
+                .collect(),
         }
     }
 
@@ -102,11 +118,50 @@ impl TileQueue {
                 i += self.workers;
                 r
             }
-            Assignment::Dynamic => {
-                let n = self.next.fetch_add(1, Ordering::Relaxed);
-                (n < self.count).then_some(n)
-            }
+            Assignment::Dynamic => self.take_front(w).or_else(|| self.steal()),
         })
+    }
+
+    /// The next tile of worker `w`'s own run.
+    fn take_front(&self, w: usize) -> Option<usize> {
+        let run = self.runs.get(w)?;
+        let mut cur = run.load(Ordering::Relaxed);
+        loop {
+            let (next, end) = (cur >> 32, cur & 0xFFFF_FFFF);
+            if next >= end {
+                return None;
+            }
+            match run.compare_exchange_weak(
+                cur,
+                cur + (1 << 32),
+                Ordering::Relaxed,
+                Ordering::Relaxed,
+            ) {
+                Ok(_) => return Some(next as usize),
+                Err(seen) => cur = seen,
+            }
+        }
+    }
+
+    /// The last tile of the run with the most left, `None` when every run is done.
+    fn steal(&self) -> Option<usize> {
+        loop {
+            let (run, cur) = self
+                .runs
+                .iter()
+                .map(|r| (r, r.load(Ordering::Relaxed)))
+                .max_by_key(|&(_, c)| (c & 0xFFFF_FFFF).saturating_sub(c >> 32))?;
+            let (next, end) = (cur >> 32, cur & 0xFFFF_FFFF);
+            if next >= end {
+                return None;
+            }
+            if run
+                .compare_exchange_weak(cur, cur - 1, Ordering::Relaxed, Ordering::Relaxed)
+                .is_ok()
+            {
+                return Some(end as usize - 1);
+            }
+        }
     }
 }
 
@@ -158,5 +213,51 @@ mod tests {
         }
         let q = TileQueue::new(Assignment::StaticZOrder, 10, 3);
         assert_eq!(q.for_worker(1).collect::<Vec<_>>(), vec![1, 4, 7]);
+    }
+
+    #[test]
+    fn dynamic_workers_walk_their_own_runs_then_steal_from_the_far_end() {
+        let q = TileQueue::new(Assignment::Dynamic, 10, 3);
+        // Runs [0, 3), [3, 6), [6, 10).
+        let mut w1 = q.for_worker(1);
+        assert_eq!(w1.next(), Some(3));
+        assert_eq!(w1.next(), Some(4));
+        // Worker 0 finishes its run, then takes from the end of the longest one (worker
+        // 2's, four left), while worker 1 still has tile 5.
+        let w0: Vec<usize> = q.for_worker(0).take(5).collect();
+        assert_eq!(w0, vec![0, 1, 2, 9, 8]);
+        assert_eq!(w1.next(), Some(5));
+        let mut rest: Vec<usize> = q.for_worker(2).collect();
+        rest.extend(w1);
+        rest.sort_unstable();
+        assert_eq!(rest, vec![6, 7]);
+        // Fewer tiles than workers: some runs are empty from the start.
+        let q = TileQueue::new(Assignment::Dynamic, 2, 4);
+        let mut all: Vec<usize> = (0..4)
+            .flat_map(|w| q.for_worker(w).collect::<Vec<_>>())
+            .collect();
+        all.sort_unstable();
+        assert_eq!(all, vec![0, 1]);
+    }
+
+    #[test]
+    fn racing_dynamic_workers_get_every_tile_exactly_once() {
+        for workers in [2, 3, 8] {
+            let q = TileQueue::new(Assignment::Dynamic, 5000, workers);
+            let mut got: Vec<usize> = std::thread::scope(|s| {
+                let handles: Vec<_> = (0..workers)
+                    .map(|w| {
+                        let q = &q;
+                        s.spawn(move || q.for_worker(w).collect::<Vec<_>>())
+                    })
+                    .collect();
+                handles
+                    .into_iter()
+                    .flat_map(|h| h.join().unwrap())
+                    .collect()
+            });
+            got.sort_unstable();
+            assert_eq!(got, (0..5000).collect::<Vec<_>>(), "{workers} workers");
+        }
     }
 }

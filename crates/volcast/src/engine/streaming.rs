@@ -6,8 +6,9 @@
 //!   queue per consumer with static assignment, one shared queue with dynamic.
 //! - [`Pipeline::Fused`]: each of `threads` workers produces and renders its own tiles.
 //!
-//! Either way tiles go in Z order, statically (tile `i` to worker `i mod n`) or from a
-//! shared counter.
+//! Either way tiles go in Z order, statically (tile `i` to worker `i mod n`) or
+//! dynamically (each worker its own contiguous run, then taking from the others'; see
+//! [`TileQueue`]).
 
 use std::sync::atomic::AtomicBool;
 use std::sync::mpsc::{sync_channel, Receiver, SyncSender};
@@ -251,7 +252,7 @@ fn split(
 ) -> (Vec<WorkerOut>, Vec<Duration>) {
     let n_tiles = plan.tiles.len();
     // Static: producer p makes tiles p, p + P, ...; tile i goes to consumer i mod C.
-    // Dynamic: producers take the next tile from a counter into one shared queue.
+    // Dynamic: producers walk their runs of the Z order (`TileQueue`) into one shared queue.
     let queue = TileQueue::new(assignment, n_tiles, producers);
     let (senders, receivers): (Vec<SyncSender<TileWork>>, Vec<Receiver<TileWork>>) =
         match assignment {
