@@ -283,6 +283,13 @@ impl Filing {
                 fill[j] += 1;
             });
         }
+        // Each tile's list by depth, once: its subtiles' candidates are filtered from it in
+        // order, so they need no sort of their own (four sorts of about half the list each
+        // before).
+        for j in 0..count {
+            items[start[j] as usize..start[j + 1] as usize]
+                .sort_unstable_by(|a, b| a.depth.0.total_cmp(&b.depth.0));
+        }
         Chunk { start, items }
     }
 }
@@ -788,16 +795,20 @@ mod tests {
         let bins = builder.get(&g, &tiles, side);
         let mut filed = 0;
         for (i, t) in tiles.iter().enumerate() {
-            let want: Vec<_> = seen
+            let mut want: Vec<_> = seen
                 .iter()
                 .filter(|f| f.overlaps([t.x0, t.y0, t.x0 + t.w, t.y0 + t.h]))
                 .map(|f| (f.cell, f.px, f.py))
                 .collect();
-            let got: Vec<_> = bins
-                .of_tile(i)
-                .iter()
-                .map(|f| (f.cell, f.px, f.py))
-                .collect();
+            let list = bins.of_tile(i);
+            // By depth, so that subtiles filter their candidates in order.
+            assert!(
+                list.is_sorted_by(|a, b| a.depth.0 <= b.depth.0),
+                "tile {i} by depth"
+            );
+            let mut got: Vec<_> = list.iter().map(|f| (f.cell, f.px, f.py)).collect();
+            want.sort_unstable();
+            got.sort_unstable();
             assert_eq!(got, want, "tile {i}");
             filed += got.len();
         }

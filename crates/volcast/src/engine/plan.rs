@@ -398,7 +398,12 @@ impl<'a> FramePlan<'a> {
                 }
             }
         }
-        footprints.sort_unstable_by(|a, b| a.depth.0.total_cmp(&b.depth.0));
+        if bins.straddling.is_empty() {
+            // Filtered from the tile's list, which is by depth already.
+            debug_assert!(footprints.is_sorted_by(|a, b| a.depth.0 <= b.depth.0));
+        } else {
+            footprints.sort_unstable_by(|a, b| a.depth.0.total_cmp(&b.depth.0));
+        }
         scratch.coverage.clear();
         if r[2] - r[0] <= coverage::SIDE && r[3] - r[1] <= coverage::SIDE {
             let clip = |p: [u32; 2], lo: u32, hi: u32| [p[0].max(lo) - lo, p[1].min(hi - 1) - lo];
