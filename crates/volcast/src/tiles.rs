@@ -97,7 +97,9 @@ pub struct TileQueue {
 impl TileQueue {
     pub fn new(assignment: Assignment, count: usize, workers: usize) -> TileQueue {
         let workers = workers.max(1);
-        let count = count.min(u32::MAX as usize);
+        // Runs pack two tile indices into a word: at most 16384² one-pixel tiles
+        // (`camera::MAX_IMAGE_SIDE`), far below 2³².
+        assert!(count <= u32::MAX as usize, "{count} tiles do not fit a run's index");
         let bound = |w: usize| (w * count / workers) as u64;
         TileQueue {
             assignment,
