@@ -99,7 +99,10 @@ impl TileQueue {
         let workers = workers.max(1);
         // Runs pack two tile indices into a word: at most 16384² one-pixel tiles
         // (`camera::MAX_IMAGE_SIDE`), far below 2³².
-        assert!(count <= u32::MAX as usize, "{count} tiles do not fit a run's index");
+        assert!(
+            count <= u32::MAX as usize,
+            "{count} tiles do not fit a run's index"
+        );
         let bound = |w: usize| (w * count / workers) as u64;
         TileQueue {
             assignment,
