@@ -240,9 +240,10 @@ pub struct PeersArgs {
     /// Threads for every renderer.
     #[arg(long, default_value_t = 2)]
     pub threads: usize,
-    /// volcast's volume layout: linear (the default: no copy) or bricked (a copy of the
-    /// volume in 32³ bricks on huge pages).
-    #[arg(long, default_value = "linear", value_name = "linear|bricked")]
+    /// volcast's volume layout: bricks (the default: the volume stored in 64³ bricks, no
+    /// second copy), linear (row order, as loaded) or bricked (row order plus a copy in
+    /// 32³ bricks on huge pages).
+    #[arg(long, default_value = "bricks", value_name = "bricks|linear|bricked")]
     pub layout: String,
     #[arg(long)]
     pub datasets: Option<String>,
@@ -275,11 +276,8 @@ fn run_peers(a: PeersArgs) -> Result<i32> {
         bail!("--threads {} must be between 1 and 1024", a.threads);
     }
     c.threads = Some(a.threads);
-    c.bricked = match a.layout.as_str() {
-        "linear" => false,
-        "bricked" => true,
-        v => bail!("--layout '{v}' must be linear or bricked"),
-    };
+    c.layout = peers::Layout::parse(&a.layout)
+        .with_context(|| format!("--layout '{}' must be bricks, linear or bricked", a.layout))?;
     if let Some(d) = a.datasets {
         c.only = csv(&d, "--datasets", |s| Some(s.to_string()))?;
     }

@@ -68,8 +68,8 @@ pub struct PeersConfig {
     /// VTK mappers: "fixed", "gpu".
     pub mappers: Vec<String>,
     pub threads: Option<usize>,
-    /// volcast's engines on the bricked layout instead of the linear one.
-    pub bricked: bool,
+    /// How volcast's engines see the voxels.
+    pub layout: Layout,
     pub only: Vec<String>,
     pub out_dir: PathBuf,
     pub charts: bool,
@@ -88,11 +88,46 @@ impl PeersConfig {
             script: None,
             mappers: vec!["fixed".into(), "gpu".into()],
             threads: Some(2),
-            bricked: false,
+            layout: Layout::Bricks,
             only: vec![],
             out_dir,
             charts: true,
             command: "volcast bench peers".into(),
+        }
+    }
+}
+
+/// How volcast's engines see a dataset's voxels.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Layout {
+    /// The volume stored in bricks of [`volcast::bricks::DEFAULT_BRICK`] cells
+    /// ([`volcast::Volume::into_bricked`]): no second copy. The default.
+    Bricks,
+    /// Row order, as loaded.
+    Linear,
+    /// Row order plus a bricked copy of `RenderOptions::brick_size` (two copies).
+    BrickedCopy,
+}
+
+impl Layout {
+    /// "bricks", "linear" or "bricked" (the command-line names).
+    pub fn parse(s: &str) -> Option<Layout> {
+        match s {
+            "bricks" => Some(Layout::Bricks),
+            "linear" => Some(Layout::Linear),
+            "bricked" => Some(Layout::BrickedCopy),
+            _ => None,
+        }
+    }
+
+    /// How the report names it.
+    pub fn describe(self) -> String {
+        match self {
+            Layout::Bricks => format!("bricks-{} (stored)", volcast::bricks::DEFAULT_BRICK),
+            Layout::Linear => "linear".into(),
+            Layout::BrickedCopy => {
+                format!("bricked-{} (copy)", RenderOptions::default().brick_size)
+            }
         }
     }
 }
@@ -374,12 +409,11 @@ pub fn run(config: &PeersConfig, progress: &mut dyn FnMut(&str)) -> Result<Peers
                 (loaded.file.clone(), false)
             };
             let dims = loaded.volume.dims();
-            let scene = scene_for(
-                loaded.volume,
-                &spec.preset,
-                setting.step_voxels,
-                setting.shading,
-            )?;
+            let volume = match config.layout {
+                Layout::Bricks => loaded.volume.into_bricked(volcast::bricks::DEFAULT_BRICK)?,
+                _ => loaded.volume,
+            };
+            let scene = scene_for(volume, &spec.preset, setting.step_voxels, setting.shading)?;
             let mut rows = vec![
                 RowAcc::new("volcast streaming"),
                 RowAcc::new("volcast conventional"),
@@ -415,7 +449,7 @@ pub fn run(config: &PeersConfig, progress: &mut dyn FnMut(&str)) -> Result<Peers
             let opts = |e: EngineKind| RenderOptions {
                 engine: e,
                 threads: Some(threads),
-                bricked: config.bricked,
+                bricked: config.layout == Layout::BrickedCopy,
                 ..RenderOptions::default()
             };
             let mut slots = [
@@ -636,10 +670,7 @@ pub fn run(config: &PeersConfig, progress: &mut dyn FnMut(&str)) -> Result<Peers
         seed: config.seed,
         repeats: config.repeats,
         threads: Some(threads),
-        layout: match config.bricked {
-            true => format!("bricked-{}", RenderOptions::default().brick_size),
-            false => "linear".into(),
-        },
+        layout: config.layout.describe(),
         vtk: vtk_info,
         settings,
         charts: vec![],

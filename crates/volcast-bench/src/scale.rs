@@ -101,7 +101,8 @@ pub struct VolumePoint {
     pub render_overhead_bytes: Option<u64>,
     /// Min–max octree: leaf (min, max) pairs.
     pub octree_bytes: u64,
-    /// The kernel's volume layout beyond the volume (the bricked copy, 0 for linear).
+    /// The stored bricks beyond the voxels (aprons, padding, the kernel's cell tables;
+    /// a bricked copy when one is made).
     pub layout_extra_bytes: u64,
     /// octree / volume, in percent (the structures the skipping needs).
     pub octree_pct_of_volume: f64,
@@ -191,7 +192,15 @@ pub fn run(config: &ScaleConfig, progress: &mut dyn FnMut(&str)) -> Result<Scale
     let mut notes = vec![];
 
     // Image sweep: every size and engine interleaved per view and repeat.
-    let scene = scene_for(base.clone(), &config.dataset, 1.0, config.shading)?;
+    // Every engine renders the volume as the CLI and the peer comparison store it: in
+    // 64³ bricks, the row-order array released.
+    let bricks = volcast::bricks::DEFAULT_BRICK;
+    let scene = scene_for(
+        base.clone().into_bricked(bricks)?,
+        &config.dataset,
+        1.0,
+        config.shading,
+    )?;
     let mut slots: Vec<Slot> = variants(&config.engines, config.threads)
         .into_iter()
         .map(Slot::new)
@@ -265,7 +274,10 @@ pub fn run(config: &ScaleConfig, progress: &mut dyn FnMut(&str)) -> Result<Scale
                 config.dataset, f[0], f[1], f[2]
             ));
         }
+        let volume = volume.into_bricked(bricks)?;
         let volume_bytes = volume.size_bytes() as u64;
+        // The bricks' aprons and padding: what storing the volume bricked adds.
+        let apron_bytes = (volume.stored_bytes() - volume.size_bytes()) as u64;
         let scene = scene_for(volume, &config.dataset, 1.0, config.shading)?;
         for variant in variants(&config.engines, config.threads) {
             let engine = variant.options.engine;
@@ -310,8 +322,8 @@ pub fn run(config: &ScaleConfig, progress: &mut dyn FnMut(&str)) -> Result<Scale
                 b
             };
             drop(slot);
-            let layout_extra_bytes =
-                VolumeLayout::from_options(&scene.volume, &RenderOptions::default())
+            let layout_extra_bytes = apron_bytes
+                + VolumeLayout::from_options(&scene.volume, &RenderOptions::default())
                     .map(|l| l.extra_bytes() as u64)
                     .unwrap_or(0);
             let pct = |b: u64| 100.0 * b as f64 / volume_bytes.max(1) as f64;
@@ -327,11 +339,7 @@ pub fn run(config: &ScaleConfig, progress: &mut dyn FnMut(&str)) -> Result<Scale
                 peak_rss_bytes: peak,
                 render_overhead_bytes: peak.zip(rss_before).map(|(p, b)| p.saturating_sub(b)),
                 octree_bytes,
-                layout_extra_bytes: if engine == EngineKind::Reference {
-                    0
-                } else {
-                    layout_extra_bytes
-                },
+                layout_extra_bytes,
                 octree_pct_of_volume: pct(octree_bytes),
                 structures_pct_of_volume: pct(octree_bytes + layout_extra_bytes),
                 error: if times.is_empty() {
@@ -460,7 +468,7 @@ pub fn markdown(r: &ScaleReport) -> String {
         );
     }
     let _ = writeln!(s, "## Volume size\n");
-    let _ = writeln!(s, "| engine | volume | source | median ms | volume MiB | RSS before MiB | peak RSS MiB | peak − before MiB | octree MiB (% of volume) | bricked copy MiB | structures % of volume |");
+    let _ = writeln!(s, "| engine | volume | source | median ms | volume MiB | RSS before MiB | peak RSS MiB | peak − before MiB | octree MiB (% of volume) | bricks beyond the voxels MiB | structures % of volume |");
     let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|---|");
     for p in &r.volume_sweep {
         let _ = writeln!(
@@ -484,9 +492,11 @@ pub fn markdown(r: &ScaleReport) -> String {
     }
     let _ = writeln!(
         s,
-        "\nTarget: acceleration memory ≤ 15 % over the raw volume. The octree alone is the \
-         \"octree\" column; the bricked layout, when on, is a second copy of the volume with \
-         aprons (the \"bricked copy\" column), counted in \"structures\"."
+        "\nTarget: acceleration memory ≤ 15 % over the raw volume. The volume is stored in \
+         {bricks}³ bricks (its row-order array released); their aprons and the kernel's cell \
+         tables are the \"bricks beyond the voxels\" column. \"structures\" adds them to the \
+         octree column (octree ranges, block mask, leaf boxes, bin boxes).",
+        bricks = volcast::bricks::DEFAULT_BRICK
     );
     let _ = writeln!(s, "\nImage side {} in the volume sweep. \"peak − before\" is what rendering added to the process (structures, frame buffers, thread stacks, allocator slack).", r.volume_sweep.first().map(|p| p.image_side).unwrap_or(0));
     if !r.charts.is_empty() {

@@ -323,6 +323,22 @@ fn configs(threads: usize) -> Vec<(&'static str, RenderOptions)> {
             }),
         ),
         (
+            "stream-brick128",
+            s(RenderOptions {
+                bricked: true,
+                brick_size: 128,
+                ..base.clone()
+            }),
+        ),
+        (
+            "stream-brick256",
+            s(RenderOptions {
+                bricked: true,
+                brick_size: 256,
+                ..base.clone()
+            }),
+        ),
+        (
             "stream-brick64",
             s(RenderOptions {
                 bricked: true,

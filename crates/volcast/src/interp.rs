@@ -1,6 +1,37 @@
 //! Trilinear reconstruction of the voxel grid, clamped to the edge voxels.
 
 use crate::math::Vec3;
+use crate::volume::VoxelAddress;
+
+/// Where voxels lie in an array: a volume's [`VoxelAddress`] (either order), or bare
+/// dimensions for a row-order array.
+pub trait Grid: Copy {
+    fn dims(&self) -> [usize; 3];
+    /// Index of voxel `(i, j, k)`.
+    fn at(&self, i: usize, j: usize, k: usize) -> usize;
+}
+
+impl Grid for [usize; 3] {
+    #[inline(always)]
+    fn dims(&self) -> [usize; 3] {
+        *self
+    }
+    #[inline(always)]
+    fn at(&self, i: usize, j: usize, k: usize) -> usize {
+        i + self[0] * (j + self[1] * k)
+    }
+}
+
+impl Grid for &VoxelAddress {
+    #[inline(always)]
+    fn dims(&self) -> [usize; 3] {
+        VoxelAddress::dims(self)
+    }
+    #[inline(always)]
+    fn at(&self, i: usize, j: usize, k: usize) -> usize {
+        VoxelAddress::at(self, i, j, k)
+    }
+}
 
 /// Voxel element types the reference engine reads.
 pub trait Voxel: Copy + Send + Sync + 'static {
@@ -46,11 +77,12 @@ fn axis_cell(x: f64, n: usize) -> (usize, usize, f64) {
 
 /// Trilinear interpolation at index-space point `p`, in double precision.
 #[inline]
-pub fn trilinear<T: Voxel>(data: &[T], dims: [usize; 3], p: Vec3) -> f64 {
+pub fn trilinear<T: Voxel, G: Grid>(data: &[T], grid: G, p: Vec3) -> f64 {
+    let dims = grid.dims();
     let (x0, x1, fx) = axis_cell(p.x, dims[0]);
     let (y0, y1, fy) = axis_cell(p.y, dims[1]);
     let (z0, z1, fz) = axis_cell(p.z, dims[2]);
-    let at = |x: usize, y: usize, z: usize| data[x + dims[0] * (y + dims[1] * z)].to_f64();
+    let at = |x: usize, y: usize, z: usize| data[grid.at(x, y, z)].to_f64();
     let lerp = |a: f64, b: f64, w: f64| a + (b - a) * w;
     let c00 = lerp(at(x0, y0, z0), at(x1, y0, z0), fx);
     let c10 = lerp(at(x0, y1, z0), at(x1, y1, z0), fx);
@@ -62,8 +94,8 @@ pub fn trilinear<T: Voxel>(data: &[T], dims: [usize; 3], p: Vec3) -> f64 {
 /// Gradient of the reconstructed field at `p` by central differences one voxel apart,
 /// in data units per model unit (spacing respected).
 #[inline]
-pub fn gradient<T: Voxel>(data: &[T], dims: [usize; 3], p: Vec3, spacing: Vec3) -> Vec3 {
-    let d = |o: Vec3| trilinear(data, dims, p + o) - trilinear(data, dims, p - o);
+pub fn gradient<T: Voxel, G: Grid>(data: &[T], grid: G, p: Vec3, spacing: Vec3) -> Vec3 {
+    let d = |o: Vec3| trilinear(data, grid, p + o) - trilinear(data, grid, p - o);
     Vec3::new(
         d(Vec3::new(1.0, 0.0, 0.0)) / (2.0 * spacing.x),
         d(Vec3::new(0.0, 1.0, 0.0)) / (2.0 * spacing.y),

@@ -4,6 +4,7 @@
 //! `volcast-cli`. One entry point renders: [`Renderer::render`].
 
 pub mod approx;
+pub mod bricks;
 pub mod camera;
 pub mod classify;
 pub mod composite;
@@ -42,4 +43,4 @@ pub use scene::{Mode, Scene};
 pub use shading::Lighting;
 pub use stats::Stats;
 pub use transfer::TransferFunction;
-pub use volume::{Volume, VoxelData, VoxelType};
+pub use volume::{Volume, VoxelAddress, VoxelData, VoxelType};

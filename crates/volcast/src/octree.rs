@@ -21,7 +21,7 @@
 use crate::classify::ClassificationTable;
 use crate::options::Emptiness;
 use crate::scene::Mode;
-use crate::volume::{Volume, VoxelData};
+use crate::volume::{Volume, VoxelAddress, VoxelData};
 use crate::VolcastError;
 
 /// Min–max of every leaf (with its apron): built once per volume and leaf size.
@@ -116,19 +116,19 @@ impl MinMaxOctree {
         };
         let minmax = match volume.data() {
             VoxelData::U8(d) => {
-                fill(d, dims, s, leaves, &mut wide);
+                fill(d, volume.address(), s, leaves, &mut wide);
                 narrow(wide, 0.0)
             }
             VoxelData::U16(d) => {
-                fill(d, dims, s, leaves, &mut wide);
+                fill(d, volume.address(), s, leaves, &mut wide);
                 narrow(wide, 0.0)
             }
             VoxelData::I16(d) => {
-                fill(d, dims, s, leaves, &mut wide);
+                fill(d, volume.address(), s, leaves, &mut wide);
                 narrow(wide, 32768.0)
             }
             VoxelData::F32(d) => {
-                fill(d, dims, s, leaves, &mut wide);
+                fill(d, volume.address(), s, leaves, &mut wide);
                 LeafRanges::Wide(wide)
             }
         };
@@ -191,11 +191,13 @@ impl MinMaxValue for f32 {
 
 fn fill<T: MinMaxValue>(
     data: &[T],
-    dims: [usize; 3],
+    address: &VoxelAddress,
     s: usize,
     leaves: [usize; 3],
     out: &mut [(f32, f32)],
 ) {
+    let dims = address.dims();
+    let (ax, ay, az) = (address.axis(0), address.axis(1), address.axis(2));
     // Voxels leaf L reads along an axis: [L·s, min((L+1)·s, n−1)].
     let span = |l: usize, n: usize| (l * s, ((l + 1) * s).min(n - 1));
     // First pass: min–max of each (leaf x, row y, slice z) run along x, then fold.
@@ -208,11 +210,11 @@ fn fill<T: MinMaxValue>(
                 let mut lo = f32::INFINITY;
                 let mut hi = f32::NEG_INFINITY;
                 let mut bad = false;
-                for z in z0..=z1 {
-                    for y in y0..=y1 {
-                        let row = dims[0] * (y + dims[1] * z);
-                        for v in &data[row + x0..=row + x1] {
-                            let v = v.f32();
+                for &oz in &az[z0..=z1] {
+                    for &oy in &ay[y0..=y1] {
+                        let row = oy + oz;
+                        for &o in &ax[x0..=x1] {
+                            let v = data[row + o].f32();
                             if v.is_finite() {
                                 lo = lo.min(v);
                                 hi = hi.max(v);

@@ -5,6 +5,9 @@
 //! voxel thick still renders as a slab one spacing thick. Model space is index space
 //! scaled by the spacing; world space adds the direction matrix and the origin.
 
+use std::borrow::Cow;
+
+use crate::bricks::BrickGrid;
 use crate::math::{Mat3, Vec3};
 use crate::samples::Samples;
 use crate::VolcastError;
@@ -145,6 +148,41 @@ impl VoxelData {
     }
 }
 
+/// Where each voxel is stored: voxel `(i, j, k)` at `x[i] + y[j] + z[k]` of the data
+/// (row order: `i + nx·j + nx·ny·k`; brick order: [`crate::bricks`]). One addition per
+/// axis serves both orders, so every reader of voxels is order-blind.
+#[derive(Debug, Clone, PartialEq)]
+pub struct VoxelAddress {
+    dims: [usize; 3],
+    offsets: [Vec<usize>; 3],
+}
+
+impl VoxelAddress {
+    /// Row order, x fastest.
+    pub fn row_order(dims: [usize; 3]) -> VoxelAddress {
+        let step = [1, dims[0], dims[0] * dims[1]];
+        VoxelAddress {
+            dims,
+            offsets: [0, 1, 2].map(|a| (0..dims[a]).map(|i| i * step[a]).collect()),
+        }
+    }
+
+    pub fn dims(&self) -> [usize; 3] {
+        self.dims
+    }
+
+    /// Index into the data of voxel `(i, j, k)`.
+    #[inline(always)]
+    pub fn at(&self, i: usize, j: usize, k: usize) -> usize {
+        self.offsets[0][i] + self.offsets[1][j] + self.offsets[2][k]
+    }
+
+    /// The offsets along axis `a`, one per voxel.
+    pub fn axis(&self, a: usize) -> &[usize] {
+        &self.offsets[a]
+    }
+}
+
 /// A scalar volume with its geometry.
 #[derive(Debug, Clone)]
 pub struct Volume {
@@ -155,6 +193,10 @@ pub struct Volume {
     direction: Mat3,
     data: VoxelData,
     range: (f64, f64),
+    /// Where each voxel lies in `data`.
+    address: VoxelAddress,
+    /// The bricks when `data` is stored brick by brick; `None` in row order.
+    bricks: Option<BrickGrid>,
 }
 
 impl Volume {
@@ -193,7 +235,101 @@ impl Volume {
             direction: Mat3::identity(),
             data,
             range,
+            address: VoxelAddress::row_order(dims),
+            bricks: None,
         })
+    }
+
+    /// The same volume stored in bricks of `size` cells a side (4 to 256; see
+    /// [`crate::bricks`], [`crate::bricks::DEFAULT_BRICK`]), its row-order array
+    /// released: the aprons add `((size + 1) / size)³ − 1` of memory (4.7 % for 64)
+    /// instead of a second copy. The array asks for huge pages. Values, geometry and
+    /// every engine's images are unchanged.
+    pub fn into_bricked(self, size: usize) -> Result<Volume, VolcastError> {
+        if self.bricks.map(|b| b.size) == Some(size) {
+            return Ok(self);
+        }
+        let v = match self.bricks {
+            Some(_) => self.to_linear().into_owned(),
+            None => self,
+        };
+        let dims = v.dims;
+        let grid = BrickGrid::new(dims, size).ok_or_else(|| {
+            VolcastError::InvalidOption(format!(
+                "bricks of {size} cells: the side must be between 4 and 256 (and the bricked \
+                 array at most 2^37 voxels)"
+            ))
+        })?;
+        let data = match &v.data {
+            VoxelData::U8(d) => VoxelData::U8(grid.copy(d, dims, true).into()),
+            VoxelData::U16(d) => VoxelData::U16(grid.copy(d, dims, true).into()),
+            VoxelData::I16(d) => VoxelData::I16(grid.copy(d, dims, true).into()),
+            VoxelData::F32(d) => VoxelData::F32(grid.copy(d, dims, true).into()),
+        };
+        Ok(Volume {
+            data,
+            address: VoxelAddress {
+                dims,
+                offsets: grid.voxel_tables(dims),
+            },
+            bricks: Some(grid),
+            ..v
+        })
+    }
+
+    /// This volume in row order: itself when it is, else a row-order copy.
+    pub fn to_linear(&self) -> Cow<'_, Volume> {
+        fn gather<T: Copy>(d: &[T], a: &VoxelAddress) -> Vec<T> {
+            let [nx, ny, nz] = a.dims;
+            let mut out = Vec::with_capacity(nx * ny * nz);
+            for k in 0..nz {
+                for j in 0..ny {
+                    let row = a.offsets[1][j] + a.offsets[2][k];
+                    out.extend(a.offsets[0].iter().map(|&o| d[row + o]));
+                }
+            }
+            out
+        }
+        if self.bricks.is_none() {
+            return Cow::Borrowed(self);
+        }
+        let a = &self.address;
+        let data = match &self.data {
+            VoxelData::U8(d) => VoxelData::U8(gather(d, a).into()),
+            VoxelData::U16(d) => VoxelData::U16(gather(d, a).into()),
+            VoxelData::I16(d) => VoxelData::I16(gather(d, a).into()),
+            VoxelData::F32(d) => VoxelData::F32(gather(d, a).into()),
+        };
+        Cow::Owned(Volume {
+            data,
+            address: VoxelAddress::row_order(self.dims),
+            bricks: None,
+            ..self.clone_header()
+        })
+    }
+
+    /// Everything but the voxels (an empty array stands in for them).
+    fn clone_header(&self) -> Volume {
+        Volume {
+            dims: self.dims,
+            spacing: self.spacing,
+            origin: self.origin,
+            direction: self.direction,
+            data: VoxelData::U8(Vec::new().into()),
+            range: self.range,
+            address: self.address.clone(),
+            bricks: self.bricks,
+        }
+    }
+
+    /// The bricks, when the voxels are stored brick by brick ([`Volume::into_bricked`]).
+    pub fn bricks(&self) -> Option<BrickGrid> {
+        self.bricks
+    }
+
+    /// Where each voxel lies in [`Volume::data`].
+    pub fn address(&self) -> &VoxelAddress {
+        &self.address
     }
 
     /// Sets the spacing between voxel centres (world units, usually mm).
@@ -257,6 +393,8 @@ impl Volume {
     pub fn direction(&self) -> Mat3 {
         self.direction
     }
+    /// The stored voxels: x fastest, then y, then z, unless the volume is bricked
+    /// ([`Volume::bricks`]); [`Volume::address`] finds voxel `(i, j, k)` in either.
     pub fn data(&self) -> &VoxelData {
         &self.data
     }
@@ -268,16 +406,22 @@ impl Volume {
         self.range
     }
     pub fn voxel_count(&self) -> usize {
-        self.data.len()
+        self.dims.iter().product()
     }
+    /// Bytes of the voxels themselves (the raw volume), whatever the order.
     pub fn size_bytes(&self) -> usize {
         self.voxel_count() * self.voxel_type().size_bytes()
     }
+    /// Bytes of the stored array: [`Volume::size_bytes`], plus aprons and padding when
+    /// bricked.
+    pub fn stored_bytes(&self) -> usize {
+        self.data.len() * self.voxel_type().size_bytes()
+    }
 
-    /// Linear index of voxel (i, j, k).
+    /// Index into [`Volume::data`] of voxel (i, j, k).
     #[inline]
     pub fn index(&self, i: usize, j: usize, k: usize) -> usize {
-        i + self.dims[0] * (j + self.dims[1] * k)
+        self.address.at(i, j, k)
     }
 
     /// The value of voxel (i, j, k).

@@ -136,7 +136,7 @@ fn check<T: Voxel>(
         for i in 0..span.count {
             a.samples += 1;
             let p = index_point(&ray, span.t(i, dt), inv);
-            let value = trilinear(data, dims, p);
+            let value = trilinear(data, v.address(), p);
             let opaque = match scene.mode {
                 Mode::Dvr => table.classify(value)[3] > 0.0,
                 Mode::Mip | Mode::MinIp => table.base.lookup(value)[3] > 0.0,

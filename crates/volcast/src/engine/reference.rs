@@ -57,7 +57,7 @@ fn pixel<T: Voxel>(
     let Some(span) = sample_span(volume, &ray, dt) else {
         return [0.0; 4];
     };
-    let dims = volume.dims();
+    let dims = volume.address();
     let spacing = Vec3::from(volume.spacing());
     let inv = Vec3::new(1.0 / spacing.x, 1.0 / spacing.y, 1.0 / spacing.z);
     let samples = clipped_samples(volume, &scene.clip, &ray, &span, dt);
@@ -124,7 +124,7 @@ pub(crate) fn iso_pixel<T: Voxel>(
         return [0.0; 4];
     };
     let volume = &*scene.volume;
-    let dims = volume.dims();
+    let dims = volume.address();
     let spacing = Vec3::from(volume.spacing());
     let inv = Vec3::new(1.0 / spacing.x, 1.0 / spacing.y, 1.0 / spacing.z);
     let dt = scene.step();

@@ -14,7 +14,7 @@
 //! classification ([`BlockMask::refine`]), so no per-voxel ranges are stored.
 
 use crate::octree::{Occupancy, RangeTest};
-use crate::volume::{Volume, VoxelData};
+use crate::volume::{Volume, VoxelAddress, VoxelData};
 
 /// Blocks are `1 << BLOCK_SHIFT` cells on a side.
 pub const BLOCK_SHIFT: u32 = 2;
@@ -79,10 +79,12 @@ pub fn sub_block(c: [usize; 3]) -> usize {
 /// block's 5³ voxels.
 fn sub_blocks_kept<T: Copy + Into<f32>>(
     data: &[T],
-    dims: [usize; 3],
+    address: &VoxelAddress,
     base: [usize; 3],
     test: &RangeTest,
 ) -> u32 {
+    let dims = address.dims();
+    let (ax, ay, az) = (address.axis(0), address.axis(1), address.axis(2));
     type Range = (f32, f32);
     let join = |a: Range, b: Range| (a.0.min(b.0), a.1.max(b.1));
     let span = |r: &[Range]| join(join(r[0], r[1]), r[2]);
@@ -91,9 +93,9 @@ fn sub_blocks_kept<T: Copy + Into<f32>>(
     let mut x = [[(0f32, 0f32); 2]; 25];
     for k in 0..5 {
         for j in 0..5 {
-            let row = dims[0] * (at(1, j) + dims[1] * at(2, k));
+            let row = ay[at(1, j)] + az[at(2, k)];
             let v: [Range; 5] = std::array::from_fn(|q| {
-                let v: f32 = data[row + at(0, q)].into();
+                let v: f32 = data[row + ax[at(0, q)]].into();
                 if v.is_finite() {
                     (v, v)
                 } else {
@@ -200,10 +202,10 @@ impl BlockMask {
             return false;
         }
         match volume.data() {
-            VoxelData::U8(d) => self.refine_with(d, volume.dims(), test),
-            VoxelData::U16(d) => self.refine_with(d, volume.dims(), test),
-            VoxelData::I16(d) => self.refine_with(d, volume.dims(), test),
-            VoxelData::F32(d) => self.refine_with(d, volume.dims(), test),
+            VoxelData::U8(d) => self.refine_with(d, volume.address(), test),
+            VoxelData::U16(d) => self.refine_with(d, volume.address(), test),
+            VoxelData::I16(d) => self.refine_with(d, volume.address(), test),
+            VoxelData::F32(d) => self.refine_with(d, volume.address(), test),
         }
         self.occupied = (0..self.block_count())
             .filter(|&i| self.byte(i) != 0)
@@ -215,7 +217,7 @@ impl BlockMask {
     fn refine_with<T: Copy + Into<f32> + Sync>(
         &mut self,
         data: &[T],
-        dims: [usize; 3],
+        address: &VoxelAddress,
         test: &RangeTest,
     ) {
         use rayon::prelude::*;
@@ -228,7 +230,7 @@ impl BlockMask {
                     continue;
                 }
                 let b = [i % nb[0], i / nb[0] % nb[1], i / (nb[0] * nb[1])];
-                let byte = sub_blocks_kept(data, dims, b.map(|x| x * BLOCK_SIZE), test);
+                let byte = sub_blocks_kept(data, address, b.map(|x| x * BLOCK_SIZE), test);
                 *word = (*word & !(0xFF << (8 * slot))) | byte << (8 * slot);
             }
         });

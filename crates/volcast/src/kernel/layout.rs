@@ -1,22 +1,14 @@
-//! How the kernel finds voxels: the volume's own linear array (borrowed, no copy) or a
-//! bricked copy in the native voxel type.
-//!
-//! Bricks have side `B` cells and store `B + 1` voxels per axis: the extra layer is a
-//! one-voxel apron on the upper faces, a copy of the neighbouring brick's first layer.
-//! A trilinear cell whose lower corner lies in a brick therefore reads only that brick,
-//! and its eight corners sit at fixed offsets (`1`, `B + 1`, `(B + 1)²`) from the lower
-//! corner, as in the linear layout (`1`, `nx`, `nx·ny`).
+//! How the kernel finds voxels: the volume's own array (borrowed, no copy: row order,
+//! or bricks when the volume is stored bricked) or a bricked copy of a row-order volume
+//! in the native voxel type. Bricks: [`crate::bricks`].
 
 use std::sync::Arc;
 
 use super::huge_pages;
+use crate::bricks::BrickGrid;
 use crate::options::RenderOptions;
 use crate::volume::{Volume, VoxelData};
 use crate::VolcastError;
-
-/// Extra voxels after the data of an owned (bricked) buffer, so a SIMD read of a voxel
-/// pair (4 bytes from a `u8` offset) never leaves the allocation.
-const PAD: usize = 8;
 
 /// Largest buffer (in voxels) the 32-bit offsets of the SIMD paths can address; larger
 /// volumes render on the scalar path.
@@ -24,14 +16,13 @@ pub(crate) const SIMD_MAX_VOXELS: usize = (i32::MAX as usize) - 64;
 
 #[derive(Debug)]
 enum Storage {
-    /// The volume's own array.
-    Linear,
+    /// The volume's own array: row order (`None`), or the volume's bricks with their
+    /// cell tables.
+    Own(Option<(BrickGrid, [Vec<u32>; 3])>),
     /// A bricked copy with its per-axis offset tables.
     Bricked {
         data: VoxelData,
-        brick: usize,
-        /// Bricks per axis.
-        count: [usize; 3],
+        grid: BrickGrid,
         /// Offset of the lower corner of cell `i` along x, y, z (summed per sample).
         tables: [Vec<u32>; 3],
     },
@@ -98,14 +89,6 @@ impl<'a> View<'a> {
     }
 }
 
-fn axis_table(n: usize, brick: usize, stride: usize, row: usize) -> Vec<u32> {
-    // Cells have lower corners 0..=n-2 (0 when n == 1).
-    let cells = n.saturating_sub(1).max(1);
-    (0..cells)
-        .map(|i| ((i / brick) * stride + (i % brick) * row) as u32)
-        .collect()
-}
-
 /// The start and byte length of a voxel array.
 fn voxel_bytes(data: &VoxelData) -> (*const u8, usize) {
     let size = data.voxel_type().size_bytes();
@@ -118,60 +101,15 @@ fn voxel_bytes(data: &VoxelData) -> (*const u8, usize) {
     (ptr, data.len() * size)
 }
 
-fn bricks_along(n: usize, brick: usize) -> usize {
-    n.saturating_sub(1).max(1).div_ceil(brick)
-}
-
-fn brick_copy<T: Copy + Default>(src: &[T], dims: [usize; 3], b: usize, huge: bool) -> Vec<T> {
-    let nb = [
-        bricks_along(dims[0], b),
-        bricks_along(dims[1], b),
-        bricks_along(dims[2], b),
-    ];
-    let side = b + 1;
-    let bvol = side * side * side;
-    let total = nb[0] * nb[1] * nb[2] * bvol;
-    let mut out: Vec<T> = Vec::with_capacity(total + PAD);
-    if huge {
-        let bytes = out.capacity() * std::mem::size_of::<T>();
-        huge_pages::advise_before_fill(out.as_ptr() as *const u8, bytes);
-    }
-    let (nx, nxy) = (dims[0], dims[0] * dims[1]);
-    for bz in 0..nb[2] {
-        for by in 0..nb[1] {
-            for bx in 0..nb[0] {
-                for lz in 0..side {
-                    let z = (bz * b + lz).min(dims[2] - 1);
-                    for ly in 0..side {
-                        let y = (by * b + ly).min(dims[1] - 1);
-                        let row = y * nx + z * nxy;
-                        let x0 = bx * b;
-                        let xe = (x0 + side).min(dims[0]);
-                        if x0 < dims[0] {
-                            out.extend_from_slice(&src[row + x0..row + xe]);
-                        }
-                        // Beyond the volume: replicate the last voxel (never weighted).
-                        let last = src[row + dims[0] - 1];
-                        for _ in (xe.max(x0))..x0 + side {
-                            out.push(last);
-                        }
-                    }
-                }
-            }
-        }
-    }
-    debug_assert_eq!(out.len(), total);
-    out.resize(total + PAD, T::default());
-    out
-}
-
 impl VolumeLayout {
-    /// The volume's own array, x fastest: no copy (and its pages as they are: moving
-    /// them onto huge pages in place measured 0.97–1.03, noise).
+    /// The volume's own array, no copy: row order, or its bricks when the volume is
+    /// stored bricked (row-order pages as they are: moving them onto huge pages in place
+    /// measured 0.97–1.03, noise).
     pub fn linear(volume: Arc<Volume>) -> VolumeLayout {
+        let bricks = volume.bricks().map(|g| (g, g.cell_tables(volume.dims())));
         VolumeLayout {
             volume,
-            storage: Storage::Linear,
+            storage: Storage::Own(bricks),
             huge: false,
         }
     }
@@ -193,61 +131,40 @@ impl VolumeLayout {
             )));
         }
         let dims = volume.dims();
-        let b = brick_size;
-        let nb = [
-            bricks_along(dims[0], b),
-            bricks_along(dims[1], b),
-            bricks_along(dims[2], b),
-        ];
-        let side = b + 1;
-        let bvol = side * side * side;
-        let total = nb
-            .iter()
-            .try_fold(bvol, |acc, &n| acc.checked_mul(n))
-            .ok_or_else(|| VolcastError::InvalidVolume("bricked size overflows".into()))?;
-        if total > (1usize << 37) {
-            return Err(VolcastError::InvalidVolume(format!(
-                "bricks of {b} would need {total} voxels"
-            )));
-        }
-        let data = match volume.data() {
-            VoxelData::U8(d) => VoxelData::U8(brick_copy(d, dims, b, huge).into()),
-            VoxelData::U16(d) => VoxelData::U16(brick_copy(d, dims, b, huge).into()),
-            VoxelData::I16(d) => VoxelData::I16(brick_copy(d, dims, b, huge).into()),
-            VoxelData::F32(d) => VoxelData::F32(brick_copy(d, dims, b, huge).into()),
-        };
-        let tables = [
-            axis_table(dims[0], b, bvol, 1),
-            axis_table(dims[1], b, nb[0] * bvol, side),
-            axis_table(dims[2], b, nb[0] * nb[1] * bvol, side * side),
-        ];
+        let grid = BrickGrid::new(dims, brick_size).ok_or_else(|| {
+            VolcastError::InvalidVolume(format!("bricks of {brick_size} would be too many voxels"))
+        })?;
+        let total = grid.total();
         // u32 tables must hold every offset.
-        let tables = if total + PAD <= u32::MAX as usize {
-            tables
-        } else {
+        if total + crate::bricks::PAD > u32::MAX as usize {
             return Err(VolcastError::InvalidVolume(format!(
                 "a bricked copy of {total} voxels exceeds the 2^32 the kernel addresses; use the linear layout"
             )));
+        }
+        let linear = volume.to_linear();
+        let data = match linear.data() {
+            VoxelData::U8(d) => VoxelData::U8(grid.copy(d, dims, huge).into()),
+            VoxelData::U16(d) => VoxelData::U16(grid.copy(d, dims, huge).into()),
+            VoxelData::I16(d) => VoxelData::I16(grid.copy(d, dims, huge).into()),
+            VoxelData::F32(d) => VoxelData::F32(grid.copy(d, dims, huge).into()),
         };
+        drop(linear);
+        let tables = grid.cell_tables(dims);
         Ok(VolumeLayout {
             volume,
-            storage: Storage::Bricked {
-                data,
-                brick: b,
-                count: nb,
-                tables,
-            },
+            storage: Storage::Bricked { data, grid, tables },
             huge,
         })
     }
 
-    /// The layout the options ask for: bricked with `options.brick_size` (on huge pages
-    /// when `options.huge_pages`) when `options.bricked`, linear otherwise.
+    /// The layout the options ask for: a volume stored bricked renders from its own
+    /// bricks; a row-order one from a bricked copy with `options.brick_size` (on huge
+    /// pages when `options.huge_pages`) when `options.bricked`, from itself otherwise.
     pub fn from_options(
         volume: &Arc<Volume>,
         options: &RenderOptions,
     ) -> Result<VolumeLayout, VolcastError> {
-        if options.bricked {
+        if options.bricked && volume.bricks().is_none() {
             let huge = options.huge_pages;
             VolumeLayout::bricked_with(volume.clone(), options.brick_size, huge)
         } else {
@@ -258,14 +175,14 @@ impl VolumeLayout {
     /// Whether this layout asked for huge pages behind the array the kernel reads
     /// (only a bricked copy does).
     pub fn huge_pages(&self) -> bool {
-        self.huge
+        self.huge || self.volume.bricks().is_some()
     }
 
     /// Bytes of the array the kernel reads that the system backs with huge pages
     /// (Linux, from `/proc/self/smaps`; `None` where that cannot be read).
     pub fn huge_page_bytes(&self) -> Option<usize> {
         let (ptr, bytes) = match &self.storage {
-            Storage::Linear => voxel_bytes(self.volume.data()),
+            Storage::Own(_) => voxel_bytes(self.volume.data()),
             Storage::Bricked { data, .. } => voxel_bytes(data),
         };
         huge_pages::huge_bytes(ptr, bytes)
@@ -283,8 +200,8 @@ impl VolumeLayout {
     /// Brick side in cells, `None` for the linear layout.
     pub fn brick_size(&self) -> Option<usize> {
         match &self.storage {
-            Storage::Linear => None,
-            Storage::Bricked { brick, .. } => Some(*brick),
+            Storage::Own(b) => b.as_ref().map(|(g, _)| g.size),
+            Storage::Bricked { grid, .. } => Some(grid.size),
         }
     }
 
@@ -300,22 +217,32 @@ impl VolumeLayout {
         }
     }
 
-    /// Bytes this layout holds beyond the volume itself (0 for linear).
+    /// Bytes this layout holds beyond the volume's own array (a copy, or tables only).
     pub fn extra_bytes(&self) -> usize {
+        let table_bytes = |t: &[Vec<u32>; 3]| t.iter().map(|t| t.len() * 4).sum::<usize>();
         match &self.storage {
-            Storage::Linear => 0,
+            Storage::Own(b) => b.as_ref().map_or(0, |(_, t)| table_bytes(t)),
             Storage::Bricked { data, tables, .. } => {
-                data.len() * data.voxel_type().size_bytes()
-                    + tables.iter().map(|t| t.len() * 4).sum::<usize>()
+                data.len() * data.voxel_type().size_bytes() + table_bytes(tables)
             }
         }
     }
 
-    pub(crate) fn view(&self) -> View<'_> {
+    pub(crate) fn view<'a>(&'a self) -> View<'a> {
         let dims = self.volume.dims();
         let mut shape = None;
+        let mut bricked = |data: &'a VoxelData, grid: &BrickGrid, tables: &'a [Vec<u32>; 3]| {
+            if grid.size.is_power_of_two() {
+                shape = Some(BrickShape {
+                    shift: grid.size.trailing_zeros(),
+                    stride: grid.brick_stride(),
+                    row: grid.row(),
+                });
+            }
+            (data, Some(tables), grid.row(), data.len(), true)
+        };
         let (data, tables, delta, len, padded) = match &self.storage {
-            Storage::Linear => {
+            Storage::Own(None) => {
                 let delta = [
                     usize::from(dims[0] > 1),
                     if dims[1] > 1 { dims[0] } else { 0 },
@@ -329,23 +256,8 @@ impl VolumeLayout {
                     false,
                 )
             }
-            Storage::Bricked {
-                data,
-                tables,
-                brick,
-                count,
-            } => {
-                let side = brick + 1;
-                let bvol = side * side * side;
-                if brick.is_power_of_two() {
-                    shape = Some(BrickShape {
-                        shift: brick.trailing_zeros(),
-                        stride: [bvol, count[0] * bvol, count[0] * count[1] * bvol],
-                        row: [1, side, side * side],
-                    });
-                }
-                (data, Some(tables), [1, side, side * side], data.len(), true)
-            }
+            Storage::Own(Some((grid, tables))) => bricked(self.volume.data(), grid, tables),
+            Storage::Bricked { data, grid, tables } => bricked(data, grid, tables),
         };
         let r = match data {
             VoxelData::U8(d) => VoxelRef::U8(d),

@@ -44,7 +44,7 @@ fn run<T: Voxel>(
     first_sample: u32,
 ) -> RayResult {
     let volume = &*scene.volume;
-    let dims = volume.dims();
+    let dims = volume.address();
     let spacing = Vec3::from(volume.spacing());
     let inv = Vec3::new(1.0 / spacing.x, 1.0 / spacing.y, 1.0 / spacing.z);
     let dt = scene.step();
@@ -136,7 +136,7 @@ pub(crate) fn reaches(scene: &Scene, ray: &Ray, span: &RaySpan, i: u32, iso: f64
         let spacing = Vec3::from(volume.spacing());
         let inv = Vec3::new(1.0 / spacing.x, 1.0 / spacing.y, 1.0 / spacing.z);
         let t = span.t(i as usize, scene.step());
-        trilinear(data, volume.dims(), index_point(ray, t, inv))
+        trilinear(data, volume.address(), index_point(ray, t, inv))
     }
     let v = match scene.volume.data() {
         VoxelData::U8(d) => value(d, scene, ray, span, i),
