@@ -638,6 +638,15 @@ fn ab(sets: &[(&str, Arc<Volume>)], views: usize, names: [&str; 2], opts: [Rende
         // `AB_COPY=1`: arm B renders its own copy of the volume, so what one arm does to
         // the volume's pages (huge pages move them in place) cannot reach the other.
         let copy = std::env::var_os("AB_COPY").map(|_| Arc::new(fresh_copy(v)));
+        // `AB_BRICKS=B`: arm B renders the volume stored in bricks of B cells.
+        let copy = match std::env::var("AB_BRICKS") {
+            Ok(b) => Some(Arc::new(
+                fresh_copy(v)
+                    .into_bricked(b.parse().expect("AB_BRICKS: a brick side"))
+                    .unwrap(),
+            )),
+            Err(_) => copy,
+        };
         let scenes = [scene_for(v, tf), scene_for(copy.as_ref().unwrap_or(v), tf)];
         let mut renderers = [Renderer::new(), Renderer::new()];
         let warm = Camera::orbit(v, &Orbit::default(), side(), side()).unwrap();

@@ -11,7 +11,7 @@ use volcast::camera::{Camera, Orbit};
 use volcast::classify::ClassificationTable;
 use volcast::kernel::blocks::{BlockMask, BLOCK_SIZE};
 use volcast::octree::{MinMaxOctree, Occupancy, RangeTest};
-use volcast::options::{Emptiness, SimdChoice};
+use volcast::options::{Emptiness, Gathers, SimdChoice};
 use volcast::{EngineKind, Lighting, Mode, RenderOptions, Renderer, Scene, Volume};
 
 /// A volume whose dimensions are not multiples of any brick tested, in `t`.
@@ -120,6 +120,16 @@ fn option_sets() -> Vec<RenderOptions> {
             ..base.clone()
         });
     }
+    // The AVX2 path's two ways of fetching voxels (a CPU without AVX2 runs the scalar
+    // path for both).
+    for gathers in [Gathers::Instructions, Gathers::Loads] {
+        sets.push(RenderOptions {
+            engine: EngineKind::Streaming,
+            simd: SimdChoice::Avx2,
+            gathers,
+            ..base.clone()
+        });
+    }
     sets
 }
 
@@ -144,7 +154,7 @@ fn every_engine_renders_a_bricked_volume_as_its_row_order_twin() {
             ),
         ];
         let row = Arc::new(v.clone());
-        let bricked = [5, 16].map(|b| Arc::new(v.clone().into_bricked(b).unwrap()));
+        let bricked = [5, 8, 16].map(|b| Arc::new(v.clone().into_bricked(b).unwrap()));
         for (mode, shaded) in modes {
             let scene = |vol: &Arc<Volume>| {
                 let mut s = Scene::new(vol.clone(), relative_tf());

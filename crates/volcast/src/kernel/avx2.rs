@@ -48,6 +48,9 @@ struct Geo {
     tables: Option<[*const u32; 3]>,
     /// Power-of-two bricks: shift, side − 1, and per-axis brick stride and row length.
     shape: Option<(__m128i, __m256i, [__m256i; 3], [__m256i; 3])>,
+    /// Power-of-two bricks, per axis: how much further than one row the next brick's
+    /// first row after the apron lies (brick stride − side · row; zero in row order).
+    jump: [__m256i; 3],
     safe: __m256i,
     check: bool,
     /// Largest offset whose four pair reads stay in the array (`safe` less a row and a
@@ -105,6 +108,10 @@ fn geo(sh: &Shared, v: &View) -> (Geo, u8) {
                 b.stride.map(seti),
                 b.row.map(seti),
             )
+        }),
+        jump: [0, 1, 2].map(|a| match v.shape {
+            Some(b) => _mm256_set1_epi32((b.stride[a] - (b.row[a] << b.shift)) as i32),
+            None => _mm256_setzero_si256(),
         }),
         safe: seti(v.pair_safe_max),
         check: v.pair_check,
@@ -256,9 +263,9 @@ unsafe fn load8<const S: usize>(base: *const u8, ix: &[u32; W]) -> __m256i {
 /// a register.
 #[target_feature(enable = "avx2,fma,popcnt,bmi1")]
 #[inline]
-unsafe fn load8x4<const S: usize>(base: [*const u8; 4], ix: &[u32; W]) -> [__m256i; 4] {
+unsafe fn load8x4<const S: usize>(base: [*const u8; 4], ix: [&[u32; W]; 4]) -> [__m256i; 4] {
     let ld = |k: usize, l: usize| {
-        (base[k].wrapping_add(ix[l] as usize * S) as *const i32).read_unaligned()
+        (base[k].wrapping_add(ix[k][l] as usize * S) as *const i32).read_unaligned()
     };
     let mut lo = [0, 1, 2, 3].map(|k| _mm_cvtsi32_si128(ld(k, 0)));
     let mut hi = [0, 1, 2, 3].map(|k| _mm_cvtsi32_si128(ld(k, 4)));
@@ -281,14 +288,27 @@ unsafe fn load8x4<const S: usize>(base: [*const u8; 4], ix: &[u32; W]) -> [__m25
 #[target_feature(enable = "avx2,fma,popcnt,bmi1")]
 #[inline]
 unsafe fn load_rows<const S: usize>(g: &Geo, e: [isize; 4], ix: &[u32; W]) -> [__m256i; 4] {
+    load_rows_from::<S>(g, e, [ix; 4])
+}
+
+/// [`load_rows`] with each row's own lane offsets.
+#[target_feature(enable = "avx2,fma,popcnt,bmi1")]
+#[inline]
+unsafe fn load_rows_from<const S: usize>(
+    g: &Geo,
+    e: [isize; 4],
+    ix: [&[u32; W]; 4],
+) -> [__m256i; 4] {
     if cfg!(debug_assertions) {
-        for (l, e) in ix.iter().flat_map(|&i| e.map(|e| (i as isize, e))) {
-            let at = (l + e) * S as isize;
-            assert!(
-                at >= 0 && at as usize + 4 <= g.bytes,
-                "read at {at} of {}",
-                g.bytes
-            );
+        for (k, &e) in e.iter().enumerate() {
+            for &l in ix[k] {
+                let at = (l as isize + e) * S as isize;
+                assert!(
+                    at >= 0 && at as usize + 4 <= g.bytes,
+                    "read at {at} of {}",
+                    g.bytes
+                );
+            }
         }
     }
     load8x4::<S>(bases(g.ptr, e, S as isize), ix)
@@ -653,20 +673,32 @@ unsafe fn block_keep(
     _mm256_and_si256(m, _mm256_cmpeq_epi32(_mm256_and_si256(bit, one), one))
 }
 
-/// Whether [`early_rows`] cannot serve these lanes: not 8-bit linear data, or a cell
-/// within one voxel of a face (then `shade` takes the general path).
+/// Whether [`early_rows`] cannot serve these lanes: not 8-bit data in rows or
+/// power-of-two bricks, or a cell within one voxel of a face of the volume — or, in
+/// bricks, on the first or last cell along x of its brick, where the row's bytes x − 1
+/// … x + 2 are not contiguous (then `shade` takes the general path).
 #[target_feature(enable = "avx2,fma,popcnt,bmi1")]
 #[inline]
 fn grad_is_slow<const K: u8>(g: &Geo, m: Mask, c: [__m256i; 3]) -> bool {
-    if K != U8 || g.shape.is_some() || g.tables.is_some() {
+    if K != U8 || (g.tables.is_some() && g.shape.is_none()) {
         return true;
     }
     let one = _mm256_set1_epi32(1);
-    (0..3).any(|a| {
+    let mut edge = _mm256_setzero_si256();
+    for a in 0..3 {
         let low = _mm256_cmpgt_epi32(one, c[a]);
         let high = _mm256_cmpgt_epi32(c[a], _mm256_sub_epi32(g.cmax[a], one));
-        bits(_mm256_and_si256(m, _mm256_or_si256(low, high))) != 0
-    })
+        edge = _mm256_or_si256(edge, _mm256_or_si256(low, high));
+    }
+    if let Some((_, side_less_one, _, _)) = g.shape {
+        // Local x in 1 ..= B − 2 keeps bytes x − 1 … x + 2 of a row in the brick (rows
+        // beyond a y or z face are found by `brick_rows`).
+        let top = _mm256_sub_epi32(side_less_one, one);
+        let l = _mm256_and_si256(c[0], side_less_one);
+        let out = _mm256_or_si256(_mm256_cmpgt_epi32(one, l), _mm256_cmpgt_epi32(l, top));
+        edge = _mm256_or_si256(edge, out);
+    }
+    bits(_mm256_and_si256(m, edge)) != 0
 }
 
 /// One 32-bit word per lane at byte offset `o` (8-bit data).
@@ -694,6 +726,31 @@ unsafe fn early_rows<const G: bool>(g: &Geo, m: Mask, off: __m256i) -> [__m256i;
         row(g, m, _mm256_add_epi32(base, g.dz)),
         row(g, m, _mm256_add_epi32(base, g.dyz)),
     ]
+}
+
+/// Per lane, what to add to `off − row` and `off + 2·row` (along y, then z) to reach
+/// rows y − 1, y + 2, z − 1, z + 2 when they lie in the neighbouring brick: on a
+/// brick's first cell the row before is the previous brick's last (less `jump`); on its
+/// last, the row two on is the next brick's second (plus `jump`; the one between is the
+/// apron). Zero in row order, and inside a brick.
+#[target_feature(enable = "avx2,fma,popcnt,bmi1")]
+#[inline]
+fn brick_rows(g: &Geo, c: [__m256i; 3]) -> [__m256i; 4] {
+    let z = _mm256_setzero_si256();
+    let Some((_, side_less_one, _, _)) = g.shape else {
+        return [z; 4];
+    };
+    let jumps = |a: usize| {
+        let l = _mm256_and_si256(c[a], side_less_one);
+        let first = _mm256_cmpeq_epi32(l, z);
+        let last = _mm256_cmpeq_epi32(l, side_less_one);
+        (
+            _mm256_and_si256(first, _mm256_sub_epi32(z, g.jump[a])),
+            _mm256_and_si256(last, g.jump[a]),
+        )
+    };
+    let ((ym, yp), (zm, zp)) = (jumps(1), jumps(2));
+    [ym, yp, zm, zp]
 }
 
 /// Byte `k` of each lane, as f32.
@@ -740,13 +797,23 @@ fn value_from_rows(r: [__m256i; 4], f: [__m256; 3]) -> __m256 {
 unsafe fn differences_u8_linear<const G: bool>(
     g: &Geo,
     m: Mask,
+    c: [__m256i; 3],
     off: __m256i,
     r: [__m256i; 4],
     f: [__m256; 3],
 ) -> [__m256; 3] {
+    // Where the rows y − 1, y + 2, z − 1, z + 2 start: `off` moved to them by whole
+    // rows, plus a jump into the neighbouring brick where they leave the cell's.
+    let [ym, yp, zm, zp] = brick_rows(g, c).map(|j| _mm256_add_epi32(off, j));
     let at = |dy: i32, dz: i32| {
+        let from = match (dy, dz) {
+            (-1, _) => ym,
+            (2, _) => yp,
+            (_, -1) => zm,
+            _ => zp,
+        };
         let o = _mm256_add_epi32(
-            off,
+            from,
             _mm256_add_epi32(
                 _mm256_mullo_epi32(g.dy, _mm256_set1_epi32(dy)),
                 _mm256_mullo_epi32(g.dz, _mm256_set1_epi32(dz)),
@@ -776,11 +843,11 @@ unsafe fn differences_u8_linear<const G: bool>(
     let ys = [(-1, 0), (-1, 1), (2, 0), (2, 1)];
     let zs = [(0, -1), (1, -1), (0, 2), (1, 2)];
     let ([ym0, ym1, yp0, yp1], [zm0, zm1, zp0, zp1]) = if G {
-        let ix = row_lanes(g, off);
         let e = |(dy, dz): (isize, isize)| dy * g.step[1] + dz * g.step[2];
+        let ix = [ym, yp, zm, zp].map(|o| row_lanes(g, o));
         (
-            load_rows::<1>(g, ys.map(e), &ix),
-            load_rows::<1>(g, zs.map(e), &ix),
+            load_rows_from::<1>(g, ys.map(e), [&ix[0], &ix[0], &ix[1], &ix[1]]),
+            load_rows_from::<1>(g, zs.map(e), [&ix[2], &ix[2], &ix[3], &ix[3]]),
         )
     } else {
         (
@@ -818,7 +885,7 @@ unsafe fn shade<const K: u8, const G: bool>(
     let one = _mm256_set1_ps(1.0);
     let mut grad = [_mm256_setzero_ps(); 3];
     if let Some((off, r)) = rows {
-        let d = differences_u8_linear::<G>(g, m, off, r, f);
+        let d = differences_u8_linear::<G>(g, m, c, off, r, f);
         for a in 0..3 {
             grad[a] = _mm256_mul_ps(d[a], _mm256_set1_ps(sh.grad_scale[a]));
         }

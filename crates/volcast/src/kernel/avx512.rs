@@ -451,13 +451,23 @@ unsafe fn filter_keep_runs(f: &Filter, m: __mmask16, c: [__m512i; 3], shift: u32
 #[target_feature(enable = "avx512f,avx2,fma,popcnt,bmi1")]
 #[inline]
 fn grad_is_slow<const K: u8>(g: &Geo, m: __mmask16, c: [__m512i; 3]) -> bool {
-    if K != U8 || g.shape.is_some() || g.tables.is_some() {
+    if K != U8 || (g.tables.is_some() && g.shape.is_none()) {
         return true;
     }
     let one = _mm512_set1_epi32(1);
-    (0..3).any(|a| {
+    let face = (0..3).any(|a| {
         _mm512_mask_cmplt_epi32_mask(m, c[a], one) != 0
             || _mm512_mask_cmpgt_epi32_mask(m, c[a], _mm512_sub_epi32(g.cmax[a], one)) != 0
+    });
+    // In power-of-two bricks, local coordinates 1 ..= B − 2 keep x − 1 … x + 2 (and y,
+    // z) inside the cell's brick.
+    face || g.shape.is_some_and(|(_, side_less_one, _, _)| {
+        let top = _mm512_sub_epi32(side_less_one, one);
+        c.iter().any(|&ca| {
+            let l = _mm512_and_si512(ca, side_less_one);
+            _mm512_mask_cmplt_epi32_mask(m, l, one) != 0
+                || _mm512_mask_cmpgt_epi32_mask(m, l, top) != 0
+        })
     })
 }
 
