@@ -685,9 +685,9 @@ fn grad_is_slow<const K: u8>(g: &Geo, m: Mask, c: [__m256i; 3]) -> bool {
     }
     let one = _mm256_set1_epi32(1);
     let mut edge = _mm256_setzero_si256();
-    for a in 0..3 {
-        let low = _mm256_cmpgt_epi32(one, c[a]);
-        let high = _mm256_cmpgt_epi32(c[a], _mm256_sub_epi32(g.cmax[a], one));
+    for (ca, cmax) in c.iter().zip(g.cmax) {
+        let low = _mm256_cmpgt_epi32(one, *ca);
+        let high = _mm256_cmpgt_epi32(*ca, _mm256_sub_epi32(cmax, one));
         edge = _mm256_or_si256(edge, _mm256_or_si256(low, high));
     }
     if let Some((_, side_less_one, _, _)) = g.shape {
