@@ -204,10 +204,12 @@ pub struct EngineArgs {
     /// Octree leaf side in voxels (power of two).
     #[arg(long)]
     pub leaf_size: Option<usize>,
-    /// Volume layout: bricked or linear.
-    #[arg(long, value_name = "bricked|linear")]
+    /// Volume layout: bricks (the default for render and orbit: the volume stored in
+    /// bricks, its row-order array released; 4.7 % more memory for 64³ bricks), linear
+    /// (row order, as loaded) or bricked (row order plus a bricked copy).
+    #[arg(long, value_name = "bricks|linear|bricked")]
     pub layout: Option<String>,
-    /// Brick side in voxels.
+    /// Brick side in cells (default 64 for --layout bricks, 32 for the bricked copy).
     #[arg(long)]
     pub brick_size: Option<usize>,
     /// DVR batches right after one the block mask kept whole skip its test: on or off.
@@ -256,6 +258,17 @@ fn on_off(flag: &str, s: &str) -> Result<bool> {
 }
 
 impl EngineArgs {
+    /// The brick side to store the volume with (`--layout bricks`, the default), or
+    /// `None` to keep it in row order.
+    pub fn stored_bricks(&self) -> Option<usize> {
+        match self.layout.as_deref() {
+            None | Some("bricks") => {
+                Some(self.brick_size.unwrap_or(volcast::bricks::DEFAULT_BRICK))
+            }
+            _ => None,
+        }
+    }
+
     pub fn options(&self) -> Result<RenderOptions> {
         let mut o = RenderOptions::default();
         if let Some(e) = &self.engine {
@@ -306,8 +319,8 @@ impl EngineArgs {
         if let Some(v) = &self.layout {
             o.bricked = match v.as_str() {
                 "bricked" => true,
-                "linear" => false,
-                _ => bail!("--layout '{v}' must be bricked or linear"),
+                "linear" | "bricks" => false,
+                _ => bail!("--layout '{v}' must be bricks, linear or bricked"),
             };
         }
         if let Some(v) = &self.block_trust {

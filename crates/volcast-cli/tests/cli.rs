@@ -196,6 +196,48 @@ fn info_and_render_open_a_zipped_dicom_series() {
 }
 
 /// Runs a failing command: exit code 2, a message containing `needle`, no output file.
+#[test]
+fn every_layout_renders_the_same_picture() {
+    let dir = tempfile::tempdir().unwrap();
+    let base = [
+        "render",
+        "builtin:shepp-logan:40",
+        "--size",
+        "48x40",
+        "--azimuth",
+        "25",
+        "--elevation",
+        "35",
+        "--shading",
+    ];
+    let mut pictures = vec![];
+    for (i, extra) in [
+        &[][..],
+        &["--layout", "linear"],
+        &["--layout", "bricked", "--brick-size", "8"],
+        &["--layout", "bricks", "--brick-size", "16"],
+    ]
+    .iter()
+    .enumerate()
+    {
+        let name = format!("{i}.png");
+        let mut a = base.to_vec();
+        a.extend(["-o", &name]);
+        a.extend(extra.iter());
+        let out = volcast(&a, dir.path());
+        assert!(
+            out.status.success(),
+            "{extra:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        pictures.push(png_pixels(&dir.path().join(&name)));
+    }
+    assert!(pictures[0].iter().any(|&b| b != pictures[0][0]));
+    for p in &pictures[1..] {
+        assert!(p == &pictures[0], "a layout changed the picture");
+    }
+}
+
 fn fails_cleanly(args: &[&str], needle: &str) {
     let dir = tempfile::tempdir().unwrap();
     std::fs::write(dir.path().join("short_4x4x4_uint8.raw"), [0u8; 10]).unwrap();
@@ -252,6 +294,11 @@ fn bad_input_is_refused_with_exit_code_2() {
     fails_cleanly(
         &["render", "--approximation", "maybe"],
         "--approximation 'maybe'",
+    );
+    fails_cleanly(&["render", "--layout", "tiles"], "--layout 'tiles'");
+    fails_cleanly(
+        &["render", "--size", "8x8", "--brick-size", "3"],
+        "--brick-size 3 must be between 4 and 256",
     );
     fails_cleanly(&["info", "missing.nii"], "missing.nii: no such file");
     // An output folder that does not exist: the error names the file, nothing is left.
