@@ -230,7 +230,9 @@ impl PyVolume {
                 .map_err(|e| errors::value(e.to_string()))?;
             Ok(PyArray3::from_owned_array(py, a).into_any())
         }
-        match self.inner.data() {
+        // Row order whatever the storage (a borrow when it already is).
+        let linear = self.inner.to_linear();
+        match linear.data() {
             VoxelData::U8(v) => build(py, v, shape),
             VoxelData::U16(v) => build(py, v, shape),
             VoxelData::I16(v) => build(py, v, shape),

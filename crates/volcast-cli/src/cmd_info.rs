@@ -82,7 +82,9 @@ pub fn histogram(v: &volcast::Volume, bins: usize) -> Vec<u64> {
         0.0
     };
     let mut h = vec![0u64; bins];
-    let data = v.data();
+    // Row order (a bricked volume's aprons would count twice).
+    let linear = v.to_linear();
+    let data = linear.data();
     for i in 0..v.voxel_count() {
         let x = data.get(i);
         if x.is_finite() {

@@ -23,11 +23,13 @@ pub fn histogram(volume: &Volume, bins: usize) -> (f64, f64, Vec<u64>) {
             counts[b] += 1;
         }
     };
+    // Voxel by voxel through the address: a bricked volume's aprons are not counted.
+    let a = volume.address();
     match volume.data() {
-        VoxelData::U8(d) => d.iter().for_each(|&v| add(v as f64)),
-        VoxelData::U16(d) => d.iter().for_each(|&v| add(v as f64)),
-        VoxelData::I16(d) => d.iter().for_each(|&v| add(v as f64)),
-        VoxelData::F32(d) => d.iter().for_each(|&v| add(v as f64)),
+        VoxelData::U8(d) => a.voxels(d).for_each(|v| add(v as f64)),
+        VoxelData::U16(d) => a.voxels(d).for_each(|v| add(v as f64)),
+        VoxelData::I16(d) => a.voxels(d).for_each(|v| add(v as f64)),
+        VoxelData::F32(d) => a.voxels(d).for_each(|v| add(v as f64)),
     }
     (lo, hi, counts)
 }
@@ -140,5 +142,16 @@ mod tests {
         assert_eq!((lo, hi), (0.0, 20.0));
         // Bins of width 5: 0 → bin 0, 10 → bin 2, 20 → last bin.
         assert_eq!(c, vec![1, 0, 2, 1]);
+    }
+
+    #[test]
+    fn a_bricked_volume_counts_each_voxel_once() {
+        let d: Vec<u8> = (0..9 * 7 * 6).map(|i| (i * 37 % 256) as u8).collect();
+        let v = Volume::new([9, 7, 6], VoxelData::U8(d.into())).unwrap();
+        let b = v.clone().into_bricked(4).unwrap();
+        assert!(b.data().len() > v.data().len());
+        let h = histogram(&v, 16);
+        assert_eq!(histogram(&b, 16), h);
+        assert_eq!(h.2.iter().sum::<u64>(), 9 * 7 * 6);
     }
 }

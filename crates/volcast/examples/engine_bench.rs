@@ -656,12 +656,30 @@ fn ab(sets: &[(&str, Arc<Volume>)], views: usize, names: [&str; 2], opts: [Rende
         let mut times = [Vec::new(), Vec::new()];
         let mut ratios = Vec::new();
         let mut evaluated = [0u64; 2];
+        // `AB_FLUSH=MB`: before every timed frame, write MB megabytes elsewhere, so each
+        // frame starts with the caches as a peer's frame leaves them (`bench peers`
+        // alternates volcast and VTK frame by frame).
+        let mut flush = vec![
+            0u8;
+            std::env::var("AB_FLUSH")
+                .ok()
+                .and_then(|m| m.parse::<usize>().ok())
+                .unwrap_or(0)
+                << 20
+        ];
+        let mut evict = move || {
+            for i in (0..flush.len()).step_by(64) {
+                flush[i] = flush[i].wrapping_add(1);
+            }
+            std::hint::black_box(&flush);
+        };
         let mut seed = 0x5eedu64;
         for _ in 0..views {
             let cam = next_view(&mut seed, v);
             let mut per = [Vec::new(), Vec::new()];
             for _ in 0..3 {
                 for i in 0..2 {
+                    evict();
                     let t = Instant::now();
                     let (_, st) = renderers[i].render(&scenes[i], &cam, &opts[i]).unwrap();
                     per[i].push(t.elapsed().as_secs_f64() * 1e3);

@@ -40,11 +40,14 @@ pub struct MinMaxOctree {
     pub minmax: LeafRanges,
 }
 
-/// The leaves' min–max: 16 bits a value for 8- and 16-bit volumes (exact there), f32
-/// otherwise — half the memory for the common types (the 4³ block mask's ranges are
-/// 6 % of an 8-bit volume instead of 12.5 %).
+/// The leaves' min–max in the fewest bits that hold them exactly: 8 for 8-bit volumes,
+/// 16 for 16-bit ones, f32 otherwise (the 4³ block mask's ranges are 3.1 % of an 8-bit
+/// volume instead of 12.5 %, which keeps the structures and the bricks' aprons together
+/// within 15 % of the volume).
 #[derive(Debug, Clone, PartialEq)]
 pub enum LeafRanges {
+    /// 8-bit volumes: the values themselves.
+    Byte(Vec<[u8; 2]>),
     /// `value = key − offset` (offset 32768 for int16, 0 for unsigned types).
     Narrow {
         offset: f32,
@@ -56,6 +59,7 @@ pub enum LeafRanges {
 impl LeafRanges {
     pub fn len(&self) -> usize {
         match self {
+            LeafRanges::Byte(v) => v.len(),
             LeafRanges::Narrow { keys, .. } => keys.len(),
             LeafRanges::Wide(v) => v.len(),
         }
@@ -69,6 +73,10 @@ impl LeafRanges {
     #[inline]
     pub fn get(&self, i: usize) -> (f32, f32) {
         match self {
+            LeafRanges::Byte(v) => {
+                let [a, b] = v[i];
+                (a as f32, b as f32)
+            }
             LeafRanges::Narrow { offset, keys } => {
                 let [a, b] = keys[i];
                 (a as f32 - offset, b as f32 - offset)
@@ -84,6 +92,7 @@ impl LeafRanges {
     /// Bytes held.
     pub fn bytes(&self) -> usize {
         match self {
+            LeafRanges::Byte(v) => v.len() * 2,
             LeafRanges::Narrow { keys, .. } => keys.len() * 4,
             LeafRanges::Wide(v) => v.len() * 8,
         }
@@ -117,7 +126,8 @@ impl MinMaxOctree {
         let minmax = match volume.data() {
             VoxelData::U8(d) => {
                 fill(d, volume.address(), s, leaves, &mut wide);
-                narrow(wide, 0.0)
+                // Every real leaf holds at least one voxel: its range is within 0–255.
+                LeafRanges::Byte(wide.iter().map(|&(lo, hi)| [lo as u8, hi as u8]).collect())
             }
             VoxelData::U16(d) => {
                 fill(d, volume.address(), s, leaves, &mut wide);
@@ -464,36 +474,43 @@ mod tests {
 
     #[test]
     fn narrow_ranges_are_exact_at_the_type_limits() {
-        // 16-bit extremes survive the 16-bit keys; float volumes keep f32 pairs.
+        // 8- and 16-bit extremes survive their keys; float volumes keep f32 pairs.
         let dims = [5, 1, 1];
         let cases = [
             (
                 VoxelData::I16(vec![-32768, -5, 0, 7, 32767].into()),
                 (-32768.0, 0.0),
                 (0.0, 32767.0),
-                true,
+                4,
             ),
             (
                 VoxelData::U16(vec![0, 9, 65535, 3, 1].into()),
                 (0.0, 65535.0),
                 (1.0, 65535.0),
-                true,
+                4,
+            ),
+            (
+                VoxelData::U8(vec![0, 9, 255, 3, 1].into()),
+                (0.0, 255.0),
+                (1.0, 255.0),
+                2,
             ),
             (
                 VoxelData::F32(vec![-0.25, 1e30, 2.0, 3.0, 4.5].into()),
                 (-0.25, 2.0),
                 (2.0, 4.5),
-                false,
+                8,
             ),
         ];
-        for (data, first, second, narrow) in cases {
+        for (data, first, second, per_leaf) in cases {
+            let byte = matches!(data, VoxelData::U8(_));
             let v = Volume::new(dims, data).unwrap();
             let t = MinMaxOctree::build(&v, 2).unwrap();
             assert_eq!(t.minmax.len(), 2);
-            assert_eq!(matches!(t.minmax, LeafRanges::Narrow { .. }), narrow);
+            assert_eq!(matches!(t.minmax, LeafRanges::Byte(_)), byte);
             assert_eq!(t.minmax.get(0).0, first.0);
             assert_eq!(t.minmax.get(1), second);
-            assert_eq!(t.minmax.bytes(), if narrow { 8 } else { 16 });
+            assert_eq!(t.minmax.bytes(), 2 * per_leaf);
         }
     }
 

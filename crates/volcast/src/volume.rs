@@ -181,6 +181,18 @@ impl VoxelAddress {
     pub fn axis(&self, a: usize) -> &[usize] {
         &self.offsets[a]
     }
+
+    /// Every voxel of `data` once, x fastest, then y, then z, whatever the order they
+    /// are stored in (a bricked array's aprons are skipped).
+    pub fn voxels<'a, T: Copy>(&'a self, data: &'a [T]) -> impl Iterator<Item = T> + 'a {
+        let [_, ny, nz] = self.dims;
+        (0..nz).flat_map(move |k| {
+            (0..ny).flat_map(move |j| {
+                let row = self.offsets[1][j] + self.offsets[2][k];
+                self.offsets[0].iter().map(move |&o| data[row + o])
+            })
+        })
+    }
 }
 
 /// A scalar volume with its geometry.
@@ -280,14 +292,8 @@ impl Volume {
     /// This volume in row order: itself when it is, else a row-order copy.
     pub fn to_linear(&self) -> Cow<'_, Volume> {
         fn gather<T: Copy>(d: &[T], a: &VoxelAddress) -> Vec<T> {
-            let [nx, ny, nz] = a.dims;
-            let mut out = Vec::with_capacity(nx * ny * nz);
-            for k in 0..nz {
-                for j in 0..ny {
-                    let row = a.offsets[1][j] + a.offsets[2][k];
-                    out.extend(a.offsets[0].iter().map(|&o| d[row + o]));
-                }
-            }
+            let mut out = Vec::with_capacity(a.dims.iter().product());
+            out.extend(a.voxels(d));
             out
         }
         if self.bricks.is_none() {
