@@ -147,10 +147,12 @@ pub fn describe(o: &RenderOptions) -> String {
         } else {
             ""
         },
+        // The kernel reads the volume as stored (rows, or bricks when stored bricked)
+        // unless a bricked copy is asked for.
         if o.bricked {
-            format!("bricked({})", o.brick_size)
+            format!("bricked-copy({})", o.brick_size)
         } else {
-            "linear".into()
+            "as-stored".into()
         },
         o.prefetch,
         et,

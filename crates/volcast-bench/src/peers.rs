@@ -298,7 +298,7 @@ pub struct PeersReport {
     pub seed: u64,
     pub repeats: usize,
     pub threads: Option<usize>,
-    /// volcast's volume layout: "linear" or "bricked-32".
+    /// volcast's volume layout: "bricks-64 (stored)", "linear" or "bricked-32 (copy)".
     pub layout: String,
     pub vtk: Option<Value>,
     pub settings: Vec<PeerSettingReport>,

@@ -195,6 +195,10 @@ pub fn run(config: &ScaleConfig, progress: &mut dyn FnMut(&str)) -> Result<Scale
     // Every engine renders the volume as the CLI and the peer comparison store it: in
     // 64³ bricks, the row-order array released.
     let bricks = volcast::bricks::DEFAULT_BRICK;
+    notes.push(format!(
+        "every volume stored in {bricks}³ bricks, its row-order array released (as the CLI \
+         stores it)"
+    ));
     let scene = scene_for(
         base.clone().into_bricked(bricks)?,
         &config.dataset,
