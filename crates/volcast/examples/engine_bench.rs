@@ -647,7 +647,15 @@ fn ab(sets: &[(&str, Arc<Volume>)], views: usize, names: [&str; 2], opts: [Rende
             )),
             Err(_) => copy,
         };
-        let scenes = [scene_for(v, tf), scene_for(copy.as_ref().unwrap_or(v), tf)];
+        // `AB_BOTH=1` (with `AB_BRICKS`): arm A renders the stored bricks too.
+        let a_volume = match (&copy, std::env::var_os("AB_BOTH")) {
+            (Some(c), Some(_)) => c,
+            _ => v,
+        };
+        let scenes = [
+            scene_for(a_volume, tf),
+            scene_for(copy.as_ref().unwrap_or(v), tf),
+        ];
         let mut renderers = [Renderer::new(), Renderer::new()];
         let warm = Camera::orbit(v, &Orbit::default(), side(), side()).unwrap();
         for i in 0..2 {
