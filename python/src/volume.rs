@@ -298,6 +298,22 @@ impl PyVolume {
         &self.source
     }
 
+    /// The same volume stored in bricks of `size` cells (see the stub).
+    #[pyo3(signature = (size = volcast::bricks::DEFAULT_BRICK))]
+    fn bricked(&self, size: usize) -> PyResult<PyVolume> {
+        let b = (*self.inner)
+            .clone()
+            .into_bricked(size)
+            .map_err(errors::core)?;
+        Ok(PyVolume::new(b, &self.default_tf, &self.source))
+    }
+
+    /// Brick side in cells when the voxels are stored in bricks, else None.
+    #[getter]
+    fn bricks(&self) -> Option<usize> {
+        self.inner.bricks().map(|b| b.size)
+    }
+
     fn __repr__(&self) -> String {
         let d = self.inner.dims();
         let s = self.inner.spacing();

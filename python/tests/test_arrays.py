@@ -145,3 +145,22 @@ def test_render_releases_the_gil():
     t.join()
     # With the GIL held for the whole render this loop could not run meanwhile.
     assert ticks > 1000, ticks
+
+
+def test_a_bricked_volume_keeps_its_voxels_and_its_images():
+    a = blob(shape=(21, 18, 23), dtype=np.uint8)
+    v = volcast.Volume.from_numpy(a, spacing=(1.0, 1.5, 0.8))
+    b = v.bricked(8)
+    assert v.bricks is None and b.bricks == 8
+    assert b.dims == v.dims and b.nbytes == v.nbytes and b.value_range == v.value_range
+    np.testing.assert_array_equal(b.to_numpy(), a)
+    cam = volcast.Camera.orbit(azimuth=35, elevation=25)
+    for engine in ("reference", "streaming"):
+        for shading in (False, True):
+            want = volcast.render(v, cam, size=(40, 36), engine=engine, shading=shading)
+            got = volcast.render(b, cam, size=(40, 36), engine=engine, shading=shading)
+            # The same arithmetic up to the order of a few float operations.
+            np.testing.assert_allclose(got.to_float(), want.to_float(), rtol=0, atol=1e-6)
+    assert want.to_float()[..., 3].max() > 0.1
+    with pytest.raises(ValueError):
+        v.bricked(3)
