@@ -109,16 +109,7 @@ pub fn prepare(a: &SceneArgs) -> Result<Job> {
         }
     };
     let loaded = a.volume.load(&input)?;
-    // Stored in bricks (the default): 1.05–1.17× faster frames for 4.7 % more memory,
-    // and the row-order array (or the file's mapping) is released.
-    let volume = match a.engine.stored_bricks() {
-        Some(b) => loaded
-            .volume
-            .into_bricked(b)
-            .with_context(|| format!("{input}: cannot store the volume in bricks of {b}"))?,
-        None => loaded.volume,
-    };
-    let volume = Arc::new(volume);
+    let volume = Arc::new(a.engine.store(loaded.volume, &input)?);
     let camera = Camera::orbit(&volume, &orbit, w, h)?;
     let mut scene = Scene::new(volume, tf);
     scene.mode = mode;

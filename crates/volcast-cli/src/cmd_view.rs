@@ -3,7 +3,7 @@
 use std::net::IpAddr;
 use std::sync::Arc;
 
-use anyhow::{anyhow, bail, Context, Result};
+use anyhow::{anyhow, bail, Result};
 use clap::Args;
 
 use crate::args::{default_tf_for, EngineArgs, VolumeArgs, DEFAULT_INPUT};
@@ -79,14 +79,8 @@ pub fn run(a: ViewArgs) -> Result<i32> {
             .map(|n| n.to_string_lossy().into_owned())
             .unwrap_or_else(|| input.clone())
     };
-    // Stored in bricks unless --layout says otherwise, as `render` does.
-    let volume = match a.engine.stored_bricks() {
-        Some(b) => loaded
-            .volume
-            .into_bricked(b)
-            .with_context(|| format!("{input}: cannot store the volume in bricks of {b}"))?,
-        None => loaded.volume,
-    };
+    // Stored as `render` stores it (bricks unless --layout says otherwise).
+    let volume = a.engine.store(loaded.volume, &input)?;
     let mut config = volcast_view::ViewConfig::new(Arc::new(volume), &name);
     config.host = host;
     config.port = a.port;
