@@ -272,13 +272,20 @@ impl EngineArgs {
     /// `volume` (loaded from `input`) as `--layout` stores it: in bricks by default (1.05–1.17×
     /// faster frames for 4.7 % more memory; the row-order array, or the file's mapping,
     /// is released), else as loaded.
+    /// Where bricks would cost more than they give (beyond the SIMD paths' reach, or
+    /// over half the available memory) the volume stays in row order, with a note.
     pub fn store(&self, volume: volcast::Volume, input: &str) -> Result<volcast::Volume> {
-        match self.stored_bricks() {
-            Some(b) => volume
-                .into_bricked(b)
-                .with_context(|| format!("{input}: cannot store the volume in bricks of {b}")),
-            None => Ok(volume),
+        let Some(b) = self.stored_bricks() else {
+            return Ok(volume);
+        };
+        let bytes = volume.voxel_type().size_bytes();
+        if let Some(why) = volcast::bricks::refused(volume.dims(), bytes, b, available_memory()) {
+            eprintln!("volcast: {input}: kept in row order ({why})");
+            return Ok(volume);
         }
+        volume
+            .into_bricked(b)
+            .with_context(|| format!("{input}: cannot store the volume in bricks of {b}"))
     }
 
     pub fn options(&self) -> Result<RenderOptions> {
@@ -431,4 +438,12 @@ pub fn default_tf_for(input: &str) -> &'static str {
         }
     }
     "grayscale"
+}
+
+/// Bytes of memory the system can still give (Linux `MemAvailable`); `None` elsewhere.
+fn available_memory() -> Option<u64> {
+    let info = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = info.lines().find(|l| l.starts_with("MemAvailable:"))?;
+    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib * 1024)
 }

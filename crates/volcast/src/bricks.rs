@@ -149,6 +149,38 @@ impl BrickGrid {
     }
 }
 
+/// Why storing a volume of `dims` voxels of `voxel_bytes` bytes in bricks of `size` would
+/// make it worse, or `None` when it would not: more voxels than a brick grid can hold, or
+/// a bricked array beyond the 2^31 voxels the SIMD paths address while row order is
+/// within them, or (with `available` bytes of memory known) a copy over half of it.
+pub fn refused(
+    dims: [usize; 3],
+    voxel_bytes: usize,
+    size: usize,
+    available: Option<u64>,
+) -> Option<String> {
+    let Some(grid) = BrickGrid::new(dims, size) else {
+        return Some(format!("bricks of {size} would need more than 2^37 voxels"));
+    };
+    let simd = crate::kernel::layout::SIMD_MAX_VOXELS;
+    let voxels = dims.iter().product::<usize>();
+    let stored = grid.total() + PAD;
+    if stored > simd && voxels <= simd {
+        return Some(format!(
+            "bricks of {size} would hold {stored} voxels, beyond the {simd} the SIMD paths address"
+        ));
+    }
+    let bytes = (stored * voxel_bytes) as u64;
+    match available {
+        Some(a) if bytes > a / 2 => Some(format!(
+            "bricks of {size} would need {:.1} GiB, and {:.1} GiB of memory is available",
+            bytes as f64 / (1u64 << 30) as f64,
+            a as f64 / (1u64 << 30) as f64
+        )),
+        _ => None,
+    }
+}
+
 /// Bricks along an axis of `n` voxels: every cell `0 ..= n − 2` (one when `n == 1`).
 fn bricks_along(n: usize, brick: usize) -> usize {
     n.saturating_sub(1).max(1).div_ceil(brick)
@@ -202,6 +234,23 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn bricking_is_refused_where_it_would_cost_the_simd_paths_or_the_memory() {
+        // 1024³ bytes: 1.05 GiB of bricks, within the SIMD paths' 2^31 voxels.
+        assert_eq!(refused([1024; 3], 1, 64, None), None);
+        assert_eq!(refused([1024; 3], 1, 64, Some(8 << 30)), None);
+        let low = refused([1024; 3], 1, 64, Some(1 << 30)).unwrap();
+        assert!(low.contains("available"), "{low}");
+        // 2^31 − 2^24 voxels fit row order's 32-bit offsets; with aprons they would not.
+        let near = [2048, 1024, 1016];
+        assert!(refused(near, 1, 64, None).unwrap().contains("SIMD"));
+        // Beyond the SIMD paths in row order already: bricks lose nothing there.
+        assert_eq!(refused([2048, 1024, 1100], 1, 64, None), None);
+        assert!(refused([1 << 20, 1 << 17, 2], 1, 4, None)
+            .unwrap()
+            .contains("2^37"));
     }
 
     #[test]
