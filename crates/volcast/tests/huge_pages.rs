@@ -37,6 +37,24 @@ fn options(bricked: bool, huge: bool) -> RenderOptions {
 }
 
 #[test]
+fn a_volume_stored_in_bricks_lands_on_huge_pages_where_the_system_grants_them() {
+    let Some(mode) = thp_mode() else {
+        eprintln!("skip: no transparent_hugepage in sysfs");
+        return;
+    };
+    if mode == "never" {
+        eprintln!("skip: THP is off (never)");
+        return;
+    }
+    let v = Arc::new((*volume()).clone().into_bricked(64).unwrap());
+    let layout = VolumeLayout::from_options(&v, &RenderOptions::default()).unwrap();
+    assert!(layout.is_bricked() && layout.huge_pages());
+    let got = layout.huge_page_bytes().expect("smaps readable on Linux");
+    // 17.6 MB of bricks: at least 14 MB of 2 MB-aligned interior; ask for half.
+    assert!(got >= 8 << 20, "{got} bytes on huge pages (THP {mode})");
+}
+
+#[test]
 fn a_bricked_copy_lands_on_huge_pages_where_the_system_grants_them() {
     let Some(mode) = thp_mode() else {
         eprintln!("skip: no transparent_hugepage in sysfs");
