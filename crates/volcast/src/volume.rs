@@ -307,25 +307,15 @@ impl Volume {
             VoxelData::F32(d) => VoxelData::F32(gather(d, a).into()),
         };
         Cow::Owned(Volume {
-            data,
-            address: VoxelAddress::row_order(self.dims),
-            bricks: None,
-            ..self.clone_header()
-        })
-    }
-
-    /// Everything but the voxels (an empty array stands in for them).
-    fn clone_header(&self) -> Volume {
-        Volume {
             dims: self.dims,
             spacing: self.spacing,
             origin: self.origin,
             direction: self.direction,
-            data: VoxelData::U8(Vec::new().into()),
+            data,
             range: self.range,
-            address: self.address.clone(),
-            bricks: self.bricks,
-        }
+            address: VoxelAddress::row_order(self.dims),
+            bricks: None,
+        })
     }
 
     /// The bricks, when the voxels are stored brick by brick ([`Volume::into_bricked`]).

@@ -28,6 +28,17 @@ fn thp_mode() -> Option<String> {
     Some(s[start + 1..end].to_string())
 }
 
+/// THP's mode when it may grant huge pages; `None` (with a note why the test skips) when
+/// sysfs has none or THP is off.
+fn thp_enabled() -> Option<String> {
+    match thp_mode() {
+        None => eprintln!("skip: no transparent_hugepage in sysfs"),
+        Some(m) if m == "never" => eprintln!("skip: THP is off (never)"),
+        Some(m) => return Some(m),
+    }
+    None
+}
+
 fn options(bricked: bool, huge: bool) -> RenderOptions {
     RenderOptions {
         bricked,
@@ -38,14 +49,9 @@ fn options(bricked: bool, huge: bool) -> RenderOptions {
 
 #[test]
 fn a_volume_stored_in_bricks_lands_on_huge_pages_where_the_system_grants_them() {
-    let Some(mode) = thp_mode() else {
-        eprintln!("skip: no transparent_hugepage in sysfs");
+    let Some(mode) = thp_enabled() else {
         return;
     };
-    if mode == "never" {
-        eprintln!("skip: THP is off (never)");
-        return;
-    }
     let v = Arc::new((*volume()).clone().into_bricked(64).unwrap());
     let layout = VolumeLayout::from_options(&v, &RenderOptions::default()).unwrap();
     assert!(layout.is_bricked() && layout.huge_pages());
@@ -56,14 +62,9 @@ fn a_volume_stored_in_bricks_lands_on_huge_pages_where_the_system_grants_them() 
 
 #[test]
 fn a_bricked_copy_lands_on_huge_pages_where_the_system_grants_them() {
-    let Some(mode) = thp_mode() else {
-        eprintln!("skip: no transparent_hugepage in sysfs");
+    let Some(mode) = thp_enabled() else {
         return;
     };
-    if mode == "never" {
-        eprintln!("skip: THP is off (never)");
-        return;
-    }
     let v = volume();
     let on = VolumeLayout::from_options(&v, &options(true, true)).unwrap();
     assert!(on.huge_pages());
