@@ -326,8 +326,9 @@ impl Renderer {
                 })?
             }
             _ => {
+                let pool = self.pool(options.threads)?;
                 let out = engine::streaming::render(
-                    scene, camera, options, &occ, &kernel, stop, progress, &mut boxes,
+                    scene, camera, options, &occ, &kernel, stop, progress, &mut boxes, pool,
                 )?;
                 if let Some(boxes) = boxes {
                     let (occ, blocks) = key;

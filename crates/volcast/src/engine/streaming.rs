@@ -52,8 +52,9 @@ fn ms(d: Duration) -> f64 {
 
 /// Renders one frame with the streaming engine. `boxes`: the bins' occupied boxes of
 /// `occ` and the kernel's block mask from an earlier frame, if any (replaced when they do
-/// not fit this frame's grouping).
-#[allow(clippy::too_many_arguments)] // the conventional engine's seven, and the boxes
+/// not fit this frame's grouping). `pool`: the renderer's threads; the calling thread is
+/// worker 0 and `threads − 1` pool threads are the others (the fused pipeline).
+#[allow(clippy::too_many_arguments)] // the conventional engine's seven, the boxes, the pool
 pub fn render(
     scene: &Scene,
     camera: &Camera,
@@ -63,6 +64,7 @@ pub fn render(
     stop: Option<&AtomicBool>,
     progress: Option<Progress>,
     boxes: &mut Option<Arc<SlabBoxes>>,
+    pool: &rayon::ThreadPool,
 ) -> Result<(Frame, Stats), VolcastError> {
     let start = Instant::now();
     let mut plan = FramePlan::new(scene, camera, options, occ, true)?;
@@ -95,7 +97,15 @@ pub fn render(
     };
     let (outs, producer_busy) = match options.pipeline {
         Pipeline::Fused => (
-            fused(&plan, kernel, options.assignment, workers, &done, stop),
+            fused(
+                &plan,
+                kernel,
+                options.assignment,
+                workers,
+                &done,
+                stop,
+                pool,
+            ),
             Vec::new(),
         ),
         Pipeline::Split => split(
@@ -196,6 +206,7 @@ fn fused(
     workers: usize,
     done: &Done,
     stop: Option<&AtomicBool>,
+    pool: &rayon::ThreadPool,
 ) -> Vec<WorkerOut> {
     let queue = TileQueue::new(assignment, plan.tiles.len(), workers);
     let run = |w: usize| {
@@ -226,19 +237,26 @@ fn fused(
         }
         out
     };
-    // The calling thread is worker 0: it starts at once, while a spawned thread takes
-    // about 0.1 ms to start here (a few percent of a small frame).
-    std::thread::scope(|s| {
+    // The calling thread is worker 0: it starts at once. The others are the renderer's
+    // pool threads, woken rather than spawned: a new thread took about 0.1 ms to start
+    // here, and pooled workers made frames 1.01–1.02 faster on foot and engine, 1.04–1.05
+    // on aneurism and fuel (session 18, `engine_bench`, flushes between frames).
+    let slots: Vec<Mutex<Option<WorkerOut>>> = (1..workers).map(|_| Mutex::new(None)).collect();
+    let mut first = None;
+    pool.in_place_scope(|s| {
         let run = &run;
-        let handles: Vec<_> = (1..workers).map(|w| s.spawn(move || run(w))).collect();
-        let mut outs = vec![run(0)];
-        outs.extend(
-            handles
-                .into_iter()
-                .map(|h| h.join().expect("render worker panicked")),
-        );
-        outs
-    })
+        for (i, slot) in slots.iter().enumerate() {
+            s.spawn(move |_| *slot.lock().expect("worker slot") = Some(run(i + 1)));
+        }
+        first = Some(run(0));
+    });
+    let mut outs = vec![first.expect("worker 0 ran")];
+    outs.extend(slots.into_iter().map(|m| {
+        m.into_inner()
+            .expect("worker slot")
+            .expect("every worker ran")
+    }));
+    outs
 }
 
 fn split(
