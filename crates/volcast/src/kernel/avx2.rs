@@ -61,7 +61,7 @@ struct Geo {
     ptr: *const u8,
     /// The array's length in bytes (for debug checks of the scalar loads).
     bytes: usize,
-    /// The block mask's words and its x and x·y block strides.
+    /// The block mask's words and its x and x·y tile strides.
     blocks: Option<(*const u32, __m256i, __m256i)>,
 }
 
@@ -121,9 +121,9 @@ fn geo(sh: &Shared, v: &View) -> (Geo, u8) {
         bytes: len * [1, 2, 2, 4][kind as usize],
         blocks: sh.blocks.as_ref().map(|b| {
             (
-                b.words.as_ptr(),
-                seti(b.blocks[0]),
-                seti(b.blocks[0] * b.blocks[1]),
+                b.words().as_ptr(),
+                seti(b.tiles[0]),
+                seti(b.tiles[0] * b.tiles[1]),
             )
         }),
     };
@@ -648,28 +648,29 @@ unsafe fn block_keep(
     loads: bool,
     m: Mask,
     c: [__m256i; 3],
-    (words, nx, nxy): (*const u32, __m256i, __m256i),
+    (words, tx, txy): (*const u32, __m256i, __m256i),
 ) -> Mask {
-    const S: i32 = super::blocks::BLOCK_SHIFT as i32;
-    let b = _mm256_add_epi32(
-        _mm256_srli_epi32::<S>(c[0]),
+    // `BlockMask::bit`: the cell's tile (16³ cells, one line) times 512, plus its
+    // sub-block's place in the tile's 8³.
+    const T: i32 = super::blocks::TILE_CELL_SHIFT as i32;
+    let tile = _mm256_add_epi32(
+        _mm256_srli_epi32::<T>(c[0]),
         _mm256_add_epi32(
-            _mm256_mullo_epi32(_mm256_srli_epi32::<S>(c[1]), nx),
-            _mm256_mullo_epi32(_mm256_srli_epi32::<S>(c[2]), nxy),
+            _mm256_mullo_epi32(_mm256_srli_epi32::<T>(c[1]), tx),
+            _mm256_mullo_epi32(_mm256_srli_epi32::<T>(c[2]), txy),
         ),
     );
-    // Bit 8·block + sub-block (see `blocks::sub_block`).
-    let one = _mm256_set1_epi32(1);
-    let sub = _mm256_or_si256(
-        _mm256_and_si256(_mm256_srli_epi32::<1>(c[0]), one),
+    let within = _mm256_or_si256(
+        _mm256_and_si256(_mm256_srli_epi32::<1>(c[0]), _mm256_set1_epi32(7)),
         _mm256_or_si256(
-            _mm256_and_si256(c[1], _mm256_set1_epi32(2)),
-            _mm256_and_si256(_mm256_slli_epi32::<1>(c[2]), _mm256_set1_epi32(4)),
+            _mm256_and_si256(_mm256_slli_epi32::<2>(c[1]), _mm256_set1_epi32(7 << 3)),
+            _mm256_and_si256(_mm256_slli_epi32::<5>(c[2]), _mm256_set1_epi32(7 << 6)),
         ),
     );
-    let t = _mm256_or_si256(_mm256_slli_epi32::<3>(b), sub);
+    let t = _mm256_or_si256(_mm256_slli_epi32::<9>(tile), within);
     let word = gather_u32(loads, m, _mm256_srli_epi32::<5>(t), words);
     let bit = _mm256_srlv_epi32(word, _mm256_and_si256(t, _mm256_set1_epi32(31)));
+    let one = _mm256_set1_epi32(1);
     _mm256_and_si256(m, _mm256_cmpeq_epi32(_mm256_and_si256(bit, one), one))
 }
 

@@ -37,7 +37,7 @@ struct Geo {
     safe: __m512i,
     check: bool,
     ptr: *const u8,
-    /// The block mask's words and its x and x·y block strides.
+    /// The block mask's words and its x and x·y tile strides.
     blocks: Option<(*const u32, __m512i, __m512i)>,
 }
 
@@ -79,9 +79,9 @@ fn geo(sh: &Shared, v: &View) -> (Geo, u8) {
         ptr,
         blocks: sh.blocks.as_ref().map(|b| {
             (
-                b.words.as_ptr(),
-                seti(b.blocks[0]),
-                seti(b.blocks[0] * b.blocks[1]),
+                b.words().as_ptr(),
+                seti(b.tiles[0]),
+                seti(b.tiles[0] * b.tiles[1]),
             )
         }),
     };
@@ -570,29 +570,29 @@ unsafe fn differences_u8_linear<const K: u8>(
 unsafe fn block_keep(
     m: __mmask16,
     c: [__m512i; 3],
-    (words, nx, nxy): (*const u32, __m512i, __m512i),
+    (words, tx, txy): (*const u32, __m512i, __m512i),
 ) -> __mmask16 {
-    const S: u32 = super::blocks::BLOCK_SHIFT;
-    let b = _mm512_add_epi32(
-        _mm512_srli_epi32::<S>(c[0]),
+    // `BlockMask::bit`: the cell's tile (16³ cells, one line) times 512, plus its
+    // sub-block's place in the tile's 8³.
+    const T: u32 = super::blocks::TILE_CELL_SHIFT;
+    let tile = _mm512_add_epi32(
+        _mm512_srli_epi32::<T>(c[0]),
         _mm512_add_epi32(
-            _mm512_mullo_epi32(_mm512_srli_epi32::<S>(c[1]), nx),
-            _mm512_mullo_epi32(_mm512_srli_epi32::<S>(c[2]), nxy),
+            _mm512_mullo_epi32(_mm512_srli_epi32::<T>(c[1]), tx),
+            _mm512_mullo_epi32(_mm512_srli_epi32::<T>(c[2]), txy),
         ),
     );
-    // Bit 8·block + sub-block (see `blocks::sub_block`).
-    let one = _mm512_set1_epi32(1);
-    let sub = _mm512_or_si512(
-        _mm512_and_si512(_mm512_srli_epi32::<1>(c[0]), one),
+    let within = _mm512_or_si512(
+        _mm512_and_si512(_mm512_srli_epi32::<1>(c[0]), _mm512_set1_epi32(7)),
         _mm512_or_si512(
-            _mm512_and_si512(c[1], _mm512_set1_epi32(2)),
-            _mm512_and_si512(_mm512_slli_epi32::<1>(c[2]), _mm512_set1_epi32(4)),
+            _mm512_and_si512(_mm512_slli_epi32::<2>(c[1]), _mm512_set1_epi32(7 << 3)),
+            _mm512_and_si512(_mm512_slli_epi32::<5>(c[2]), _mm512_set1_epi32(7 << 6)),
         ),
     );
-    let t = _mm512_or_si512(_mm512_slli_epi32::<3>(b), sub);
+    let t = _mm512_or_si512(_mm512_slli_epi32::<9>(tile), within);
     let word = gather_u32(m, _mm512_srli_epi32::<5>(t), words);
     let bit = _mm512_srlv_epi32(word, _mm512_and_si512(t, _mm512_set1_epi32(31)));
-    _mm512_mask_test_epi32_mask(m, bit, one)
+    _mm512_mask_test_epi32_mask(m, bit, _mm512_set1_epi32(1))
 }
 
 /// `Lighting::shade` on the lanes of `m`.

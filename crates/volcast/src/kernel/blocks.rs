@@ -33,14 +33,34 @@ pub const TRUSTED_AFTER_FULL: u32 = 1;
 /// this 2-core machine; a 256³ paper set keeps at most 130 k).
 pub const REFINE_MAX_BLOCKS: usize = 1 << 21;
 
-/// Eight bits per block, blocks x fastest: block `(bx, by, bz)` is `i = bx + nx·(by +
-/// ny·bz)`, and its sub-block `(sx, sy, sz)` (each 0 or 1) is bit `8i + sx + 2sy + 4sz`.
+/// Blocks per side of a mask tile (`1 << TILE_SHIFT`): a tile's 4³ blocks, 16³ cells,
+/// are one 64-byte line of bits.
+pub const TILE_SHIFT: u32 = 2;
+/// Cells per side of a mask tile, as a shift.
+pub const TILE_CELL_SHIFT: u32 = BLOCK_SHIFT + TILE_SHIFT;
+/// 32-bit words per tile.
+const TILE_WORDS: usize = 16;
+
+/// One tile of the mask: the 512 sub-blocks of 4³ blocks, aligned to a cache line.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(C, align(64))]
+pub struct MaskTile(pub [u32; TILE_WORDS]);
+
+/// One bit per 2³ sub-block, stored by tiles of 4³ blocks (16³ cells, 64 bytes): tile
+/// `(tx, ty, tz)` is line `tx + tiles_x·(ty + tiles_y·tz)`, and within it the
+/// sub-block `(sx, sy, sz)` of its 8³ (each 0–7) is bit `sx + 8sy + 64sz`.
+///
+/// Why tiles: a ray crosses a new line of the mask every 16 cells along any axis. With
+/// blocks in row order (x fastest, a line 256 cells along x but 4 along y and z), a ray
+/// moving in y or z met a new line every 4 cells, and the mask's loads were the
+/// kernel's second-hottest spot (about 7 % of its samples in perf, session 18).
 #[derive(Debug, Clone, PartialEq)]
 pub struct BlockMask {
     /// Blocks per axis: `max(1, ceil((n − 1) / BLOCK_SIZE))`, as the octree's leaves.
     pub blocks: [usize; 3],
-    /// The bits, 32 to a word (bit `i % 32` of word `i / 32`).
-    pub words: Vec<u32>,
+    /// Tiles per axis: `ceil(blocks / 4)`.
+    pub tiles: [usize; 3],
+    lines: Vec<MaskTile>,
     /// Blocks with any bit set.
     pub occupied: usize,
     /// Per leaf of an 8³ octree (two blocks a side, x fastest): the box of the
@@ -134,16 +154,23 @@ impl BlockMask {
     /// sub-block of a kept block is kept.
     pub fn from_occupancy(occ: &Occupancy) -> BlockMask {
         assert_eq!(occ.leaf_size, BLOCK_SIZE, "block mask needs 4³ leaves");
-        let mut words = vec![0u32; occ.leaf.len().div_ceil(4)];
-        for (i, _) in occ.leaf.iter().enumerate().filter(|(_, &b)| b) {
-            words[i / 4] |= 0xFF << (8 * (i % 4));
-        }
+        let blocks = occ.leaves;
+        let tiles = blocks.map(|b| b.div_ceil(1 << TILE_SHIFT));
         let mut mask = BlockMask {
-            blocks: occ.leaves,
-            words,
+            blocks,
+            tiles,
+            lines: vec![MaskTile([0; TILE_WORDS]); tiles[0] * tiles[1] * tiles[2]],
             occupied: occ.occupied_leaves,
             leaf_boxes: Vec::new(),
         };
+        for (i, _) in occ.leaf.iter().enumerate().filter(|(_, &b)| b) {
+            let b = [
+                i % blocks[0],
+                i / blocks[0] % blocks[1],
+                i / (blocks[0] * blocks[1]),
+            ];
+            mask.set_byte(b, 0xFF);
+        }
         mask.leaf_boxes = mask.boxes_of_leaves();
         mask
     }
@@ -151,6 +178,19 @@ impl BlockMask {
     /// Leaves of an 8³ octree on the same volume, per axis.
     pub fn leaves8(&self) -> [usize; 3] {
         self.blocks.map(|b| b.div_ceil(2))
+    }
+
+    /// The bits as 32-bit words: bit `i` of the mask is bit `i % 32` of word `i / 32`,
+    /// and [`BlockMask::bit`] gives a cell's.
+    pub fn words(&self) -> &[u32] {
+        // SAFETY: `MaskTile` is `repr(C)` around `[u32; 16]`, 64 bytes with no padding
+        // (align 64 = size 64), so n tiles are 16·n initialised u32 in a row.
+        unsafe {
+            std::slice::from_raw_parts(
+                self.lines.as_ptr() as *const u32,
+                self.lines.len() * TILE_WORDS,
+            )
+        }
     }
 
     fn boxes_of_leaves(&self) -> Vec<LeafBox> {
@@ -168,7 +208,7 @@ impl BlockMask {
                                 if (0..3).any(|a| b[a] >= nb[a]) {
                                     continue;
                                 }
-                                let byte = self.byte(b[0] + nb[0] * (b[1] + nb[1] * b[2]));
+                                let byte = self.byte(b);
                                 for s in (0..8).filter(|s| byte >> s & 1 != 0) {
                                     let q =
                                         [2 * i + (s & 1), 2 * j + (s >> 1 & 1), 2 * k + (s >> 2)];
@@ -207,8 +247,10 @@ impl BlockMask {
             VoxelData::I16(d) => self.refine_with(d, volume.address(), test),
             VoxelData::F32(d) => self.refine_with(d, volume.address(), test),
         }
-        self.occupied = (0..self.block_count())
-            .filter(|&i| self.byte(i) != 0)
+        let nb = self.blocks;
+        self.occupied = (0..nb[2])
+            .flat_map(|z| (0..nb[1]).flat_map(move |y| (0..nb[0]).map(move |x| [x, y, z])))
+            .filter(|&b| self.byte(b) != 0)
             .count();
         self.leaf_boxes = self.boxes_of_leaves();
         true
@@ -221,46 +263,91 @@ impl BlockMask {
         test: &RangeTest,
     ) {
         use rayon::prelude::*;
-        let nb = self.blocks;
-        // Four blocks to a word: each word is refined on its own (in parallel).
-        self.words.par_iter_mut().enumerate().for_each(|(w, word)| {
-            for slot in 0..4 {
-                let i = 4 * w + slot;
-                if i >= nb[0] * nb[1] * nb[2] || *word >> (8 * slot) & 0xFF == 0 {
+        let (nb, nt) = (self.blocks, self.tiles);
+        let side = 1usize << TILE_SHIFT;
+        // Each tile (one line of bits) is refined on its own, in parallel.
+        self.lines.par_iter_mut().enumerate().for_each(|(t, line)| {
+            let tile = [t % nt[0], t / nt[0] % nt[1], t / (nt[0] * nt[1])];
+            for i in 0..side * side * side {
+                let l = [i % side, i / side % side, i / (side * side)];
+                let b: [usize; 3] = std::array::from_fn(|a| tile[a] * side + l[a]);
+                if (0..3).any(|a| b[a] >= nb[a]) || line_byte(&line.0, l) == 0 {
                     continue;
                 }
-                let b = [i % nb[0], i / nb[0] % nb[1], i / (nb[0] * nb[1])];
                 let byte = sub_blocks_kept(data, address, b.map(|x| x * BLOCK_SIZE), test);
-                *word = (*word & !(0xFF << (8 * slot))) | byte << (8 * slot);
+                put_byte(&mut line.0, l, byte);
             }
         });
     }
 
-    fn block_count(&self) -> usize {
-        self.blocks[0] * self.blocks[1] * self.blocks[2]
+    /// The line of block `b`.
+    fn tile_of(&self, b: [usize; 3]) -> usize {
+        let t = b.map(|x| x >> TILE_SHIFT);
+        t[0] + self.tiles[0] * (t[1] + self.tiles[1] * t[2])
     }
 
-    fn byte(&self, i: usize) -> u32 {
-        self.words[i / 4] >> (8 * (i % 4)) & 0xFF
+    /// The kept sub-blocks of block `b` as a byte, bit [`sub_block`] order.
+    fn byte(&self, b: [usize; 3]) -> u32 {
+        line_byte(&self.lines[self.tile_of(b)].0, local(b))
     }
 
-    /// Block number of the cell with lower corner `c`.
+    /// Sets block `b`'s sub-block bits to `byte` (bit [`sub_block`] order).
+    fn set_byte(&mut self, b: [usize; 3], byte: u32) {
+        let t = self.tile_of(b);
+        put_byte(&mut self.lines[t].0, local(b), byte);
+    }
+
+    /// The bit of the sub-block holding the cell with lower corner `c` (what the SIMD
+    /// paths compute).
     #[inline]
-    pub fn index(&self, c: [usize; 3]) -> usize {
-        let b = c.map(|x| x >> BLOCK_SHIFT);
-        b[0] + self.blocks[0] * (b[1] + self.blocks[1] * b[2])
+    pub fn bit(&self, c: [usize; 3]) -> usize {
+        let t = c.map(|x| x >> TILE_CELL_SHIFT);
+        let tile = t[0] + self.tiles[0] * (t[1] + self.tiles[1] * t[2]);
+        tile << 9 | (c[0] >> 1 & 7) | (c[1] >> 1 & 7) << 3 | (c[2] >> 1 & 7) << 6
     }
 
     /// Whether the sub-block of the cell with lower corner `c` may hold a visible sample.
     #[inline]
     pub fn keeps(&self, c: [usize; 3]) -> bool {
-        let bit = 8 * self.index(c) + sub_block(c);
-        self.words[bit / 32] >> (bit % 32) & 1 != 0
+        let bit = self.bit(c);
+        self.words()[bit / 32] >> (bit % 32) & 1 != 0
     }
 
     /// Bytes held.
     pub fn bytes(&self) -> usize {
-        self.words.len() * 4 + self.leaf_boxes.len() * std::mem::size_of::<LeafBox>()
+        self.lines.len() * std::mem::size_of::<MaskTile>()
+            + self.leaf_boxes.len() * std::mem::size_of::<LeafBox>()
+    }
+}
+
+/// Block `b`'s place in its tile (each 0–3).
+fn local(b: [usize; 3]) -> [usize; 3] {
+    b.map(|x| x & ((1 << TILE_SHIFT) - 1))
+}
+
+/// Bit of sub-block `s` (bit `sx + 2sy + 4sz` of a block's byte) of the block at `l`
+/// in its tile.
+fn tile_bit(l: [usize; 3], s: usize) -> usize {
+    let q = [
+        2 * l[0] + (s & 1),
+        2 * l[1] + (s >> 1 & 1),
+        2 * l[2] + (s >> 2),
+    ];
+    q[0] + 8 * q[1] + 64 * q[2]
+}
+
+fn line_byte(line: &[u32; TILE_WORDS], l: [usize; 3]) -> u32 {
+    (0..8).fold(0, |acc, s| {
+        let bit = tile_bit(l, s);
+        acc | (line[bit / 32] >> (bit % 32) & 1) << s
+    })
+}
+
+fn put_byte(line: &mut [u32; TILE_WORDS], l: [usize; 3], byte: u32) {
+    for s in 0..8 {
+        let bit = tile_bit(l, s);
+        let w = &mut line[bit / 32];
+        *w = (*w & !(1 << (bit % 32))) | (byte >> s & 1) << (bit % 32);
     }
 }
 
@@ -315,6 +402,51 @@ mod tests {
         let occ = Occupancy::classify(&tree, &table, Mode::Dvr, Emptiness::Opacity);
         let mask = BlockMask::from_occupancy(&occ);
         (table, occ, mask)
+    }
+
+    #[test]
+    fn each_tile_is_one_line_and_every_sub_block_has_its_own_bit() {
+        // 37 × 21 × 50 cells: tiles cut at every face, 10 × 6 × 13 blocks.
+        let v = blobs([38, 22, 51]);
+        let (_, occ, mut mask) = classified(&v, 1.0);
+        assert_eq!(mask.blocks, [10, 6, 13]);
+        assert_eq!(mask.tiles, [3, 2, 4]);
+        assert_eq!(mask.words().as_ptr() as usize % 64, 0, "tiles start on a line");
+        assert_eq!(mask.words().len(), 3 * 2 * 4 * 16);
+        // Write a pattern through the bytes of the blocks, read it back through cells.
+        let nb = mask.blocks;
+        let pattern = |b: [usize; 3]| ((b[0] * 7 + b[1] * 13 + b[2] * 29) % 256) as u32;
+        for z in 0..nb[2] {
+            for y in 0..nb[1] {
+                for x in 0..nb[0] {
+                    mask.set_byte([x, y, z], pattern([x, y, z]));
+                }
+            }
+        }
+        let mut seen = std::collections::HashSet::new();
+        for k in 0..50 {
+            for j in 0..21 {
+                for i in 0..37 {
+                    let c = [i, j, k];
+                    let b = c.map(|x| x >> BLOCK_SHIFT);
+                    let bit = mask.bit(c);
+                    assert!(bit < mask.words().len() * 32);
+                    // One line per 16³ cells.
+                    let t = c.map(|x| x >> TILE_CELL_SHIFT);
+                    assert_eq!(bit / 512, t[0] + 3 * (t[1] + 2 * t[2]), "{c:?}");
+                    let want = pattern(b) >> sub_block(c) & 1 != 0;
+                    assert_eq!(mask.keeps(c), want, "{c:?}");
+                    // Cells of one sub-block share its bit; no two sub-blocks do.
+                    let sub = c.map(|x| x >> 1);
+                    seen.insert((sub, bit));
+                }
+            }
+        }
+        let subs: std::collections::HashSet<_> = seen.iter().map(|(s, _)| *s).collect();
+        let bits: std::collections::HashSet<_> = seen.iter().map(|(_, b)| *b).collect();
+        assert_eq!(seen.len(), subs.len());
+        assert_eq!(bits.len(), subs.len());
+        assert!(occ.occupied_leaves > 0);
     }
 
     #[test]
