@@ -411,7 +411,11 @@ mod tests {
         let (_, occ, mut mask) = classified(&v, 1.0);
         assert_eq!(mask.blocks, [10, 6, 13]);
         assert_eq!(mask.tiles, [3, 2, 4]);
-        assert_eq!(mask.words().as_ptr() as usize % 64, 0, "tiles start on a line");
+        assert_eq!(
+            mask.words().as_ptr() as usize % 64,
+            0,
+            "tiles start on a line"
+        );
         assert_eq!(mask.words().len(), 3 * 2 * 4 * 16);
         // Write a pattern through the bytes of the blocks, read it back through cells.
         let nb = mask.blocks;
