@@ -627,6 +627,15 @@ fn main() {
     }
 }
 
+/// Largest difference of any channel of any pixel between two frames of one size.
+fn largest_difference(a: &volcast::Frame, b: &volcast::Frame) -> f32 {
+    a.pixels()
+        .iter()
+        .zip(b.pixels())
+        .flat_map(|(p, q)| (0..4).map(move |c| (p[c] - q[c]).abs()))
+        .fold(0.0, f32::max)
+}
+
 /// Two configurations side by side: every view rendered with A then B, three repeats,
 /// each configuration with its own `Renderer`; medians and the median per-view ratio.
 fn ab(sets: &[(&str, Arc<Volume>)], views: usize, names: [&str; 2], opts: [RenderOptions; 2]) {
@@ -681,6 +690,11 @@ fn ab(sets: &[(&str, Arc<Volume>)], views: usize, names: [&str; 2], opts: [Rende
             }
             std::hint::black_box(&flush);
         };
+        // `AB_DIFF=1`: also the largest difference of any pixel channel between the arms'
+        // frames of a view (0 when a variant must render the same image).
+        let check_images = std::env::var_os("AB_DIFF").is_some();
+        let mut arm_a_frame = None;
+        let mut image_diff = 0f32;
         let mut seed = 0x5eedu64;
         for _ in 0..views {
             let cam = next_view(&mut seed, v);
@@ -689,8 +703,17 @@ fn ab(sets: &[(&str, Arc<Volume>)], views: usize, names: [&str; 2], opts: [Rende
                 for i in 0..2 {
                     evict();
                     let t = Instant::now();
-                    let (_, st) = renderers[i].render(&scenes[i], &cam, &opts[i]).unwrap();
+                    let (frame, st) = renderers[i].render(&scenes[i], &cam, &opts[i]).unwrap();
                     per[i].push(t.elapsed().as_secs_f64() * 1e3);
+                    if check_images {
+                        match (i, &arm_a_frame) {
+                            (0, _) => arm_a_frame = Some(frame),
+                            (_, Some(a)) => {
+                                image_diff = image_diff.max(largest_difference(a, &frame))
+                            }
+                            _ => {}
+                        }
+                    }
                     evaluated[i] += st.samples_evaluated;
                 }
             }
@@ -698,6 +721,9 @@ fn ab(sets: &[(&str, Arc<Volume>)], views: usize, names: [&str; 2], opts: [Rende
             ratios.push(m[0] / m[1]);
             times[0].push(m[0]);
             times[1].push(m[1]);
+        }
+        if check_images {
+            println!("{tf:<10} largest pixel difference between the arms: {image_diff:e}");
         }
         let [mut a, mut b] = times;
         let per_frame = |e: u64| e as f64 / (3 * views) as f64 / 1e6;
