@@ -44,7 +44,7 @@ const TILE_WORDS: usize = 16;
 /// One tile of the mask: the 512 sub-blocks of 4³ blocks, aligned to a cache line.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[repr(C, align(64))]
-pub struct MaskTile(pub [u32; TILE_WORDS]);
+struct MaskTile([u32; TILE_WORDS]);
 
 /// One bit per 2³ sub-block, stored by tiles of 4³ blocks (16³ cells, 64 bytes): tile
 /// `(tx, ty, tz)` is line `tx + tiles_x·(ty + tiles_y·tz)`, and within it the
@@ -281,6 +281,7 @@ impl BlockMask {
     }
 
     /// The line of block `b`.
+    #[inline]
     fn tile_of(&self, b: [usize; 3]) -> usize {
         let t = b.map(|x| x >> TILE_SHIFT);
         t[0] + self.tiles[0] * (t[1] + self.tiles[1] * t[2])
@@ -301,8 +302,7 @@ impl BlockMask {
     /// paths compute).
     #[inline]
     pub fn bit(&self, c: [usize; 3]) -> usize {
-        let t = c.map(|x| x >> TILE_CELL_SHIFT);
-        let tile = t[0] + self.tiles[0] * (t[1] + self.tiles[1] * t[2]);
+        let tile = self.tile_of(c.map(|x| x >> BLOCK_SHIFT));
         tile << 9 | (c[0] >> 1 & 7) | (c[1] >> 1 & 7) << 3 | (c[2] >> 1 & 7) << 6
     }
 
