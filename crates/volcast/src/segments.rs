@@ -29,8 +29,11 @@ pub fn push_range(
         return false;
     }
     let count = span.count as f64;
-    let a = (ceil_fast((ta - span.t_entry) / dt) - 1.0).clamp(0.0, count) as u32;
-    let b = (floor_fast((tb - span.t_entry) / dt) + 2.0).clamp(0.0, count) as u32;
+    // A multiply by the reciprocal, which callers' loops hoist (two divisions were about
+    // a tenth of the producer's own time); the widening covers its last-bit difference.
+    let per_dt = 1.0 / dt;
+    let a = (ceil_fast((ta - span.t_entry) * per_dt) - 1.0).clamp(0.0, count) as u32;
+    let b = (floor_fast((tb - span.t_entry) * per_dt) + 2.0).clamp(0.0, count) as u32;
     if a >= b {
         return false;
     }
@@ -122,6 +125,54 @@ mod tests {
         assert!(!push_range(&mut out, 0, &span, 1.0, 30.0, 40.0));
         assert!(!push_range(&mut out, 0, &span, 1.0, 18.5, 25.0));
         assert_eq!(out, vec![2..10]);
+    }
+
+    #[test]
+    fn every_sample_inside_the_interval_is_in_its_range() {
+        // Steps that binary floating point cannot hold, and intervals ending on samples:
+        // the reciprocal's rounding must never drop a sample, and the widening adds at
+        // most one on each side.
+        let mut s = 0x2545_F491_4F6C_DD1Du64;
+        let mut next = || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for dt in [0.1, 0.3, 0.5, 0.7, 1.0, 1.0 / 3.0, 0.123_456_7] {
+            for _ in 0..2000 {
+                let t_entry = next() * 50.0 - 10.0;
+                let count = 1 + (next() * 300.0) as usize;
+                let span = RaySpan {
+                    t_entry,
+                    t_exit: t_entry + count as f64 * dt,
+                    count,
+                };
+                let i = (next() * count as f64) as usize;
+                let j = (i + (next() * 20.0) as usize).min(count - 1);
+                // Endpoints exactly on samples, or anywhere.
+                let (ta, tb) = if next() < 0.5 {
+                    (span.t(i, dt), span.t(j, dt))
+                } else {
+                    (span.t(i, dt) - next() * dt, span.t(j, dt) + next() * dt)
+                };
+                let mut out = Vec::new();
+                push_range(&mut out, 0, &span, dt, ta, tb);
+                let inside: Vec<u32> = (0..count as u32)
+                    .filter(|&k| (ta..=tb).contains(&span.t(k as usize, dt)))
+                    .collect();
+                let (Some(&lo), Some(&hi)) = (inside.first(), inside.last()) else {
+                    continue;
+                };
+                assert_eq!(out.len(), 1, "dt {dt}, [{ta}, {tb}]");
+                let r = &out[0];
+                assert!(r.start <= lo && hi < r.end, "{r:?} misses {lo}..={hi}");
+                assert!(
+                    lo - r.start <= 2 && r.end - 1 - hi <= 2,
+                    "{r:?} for {lo}..={hi}"
+                );
+            }
+        }
     }
 
     #[test]
