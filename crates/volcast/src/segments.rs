@@ -29,8 +29,9 @@ pub fn push_range(
         return false;
     }
     let count = span.count as f64;
-    // A multiply by the reciprocal, which callers' loops hoist (two divisions were about
-    // a tenth of the producer's own time); the widening covers its last-bit difference.
+    // A multiply by the reciprocal, which callers' loops hoist (the two divisions held
+    // about 7 % of the producer's own samples); the widening covers its last-bit
+    // difference.
     let per_dt = 1.0 / dt;
     let a = (ceil_fast((ta - span.t_entry) * per_dt) - 1.0).clamp(0.0, count) as u32;
     let b = (floor_fast((tb - span.t_entry) * per_dt) + 2.0).clamp(0.0, count) as u32;
@@ -130,8 +131,8 @@ mod tests {
     #[test]
     fn every_sample_inside_the_interval_is_in_its_range() {
         // Steps that binary floating point cannot hold, and intervals ending on samples:
-        // the reciprocal's rounding must never drop a sample, and the widening adds at
-        // most one on each side.
+        // the reciprocal's rounding must never drop a sample, and the widening adds one
+        // sample on each side (two where the rounding falls on a sample).
         let mut s = 0x2545_F491_4F6C_DD1Du64;
         let mut next = || {
             s ^= s << 13;
