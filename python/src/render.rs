@@ -10,7 +10,7 @@ use std::sync::{Arc, Mutex, OnceLock};
 use pyo3::exceptions::{PyRuntimeError, PyTypeError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
-use volcast::options::{Assignment, Emptiness, Gathers, Pipeline, SimdChoice};
+use volcast::options::{Assignment, Emptiness, Gathers, Pipeline, SimdChoice, TableLookup};
 use volcast::{EngineKind, Lighting, Mode, RenderOptions, Renderer, Scene, Volume, VoxelData};
 
 use crate::camera::PyCamera;
@@ -75,6 +75,7 @@ pub const OPTION_NAMES: &[&str] = &[
     "producers",
     "simd",
     "gathers",
+    "table_lookup",
     "emptiness",
 ];
 
@@ -190,6 +191,14 @@ fn set_option(o: &mut RenderOptions, key: &str, v: &Bound<'_, PyAny>) -> PyResul
             o.gathers = Gathers::parse(&s).ok_or_else(|| {
                 errors::value(format!(
                     "gathers '{s}' must be \"auto\", \"instructions\" or \"loads\""
+                ))
+            })?
+        }
+        "table_lookup" => {
+            let s = get_str(key, v)?;
+            o.table_lookup = TableLookup::parse(&s).ok_or_else(|| {
+                errors::value(format!(
+                    "table_lookup '{s}' must be \"nearest\" or \"linear\""
                 ))
             })?
         }

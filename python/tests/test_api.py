@@ -64,12 +64,19 @@ def test_image_outputs(vol):
 
 def test_engines_agree_without_early_termination(vol):
     # The fast engines skip empty space exactly (DESIGN.md §2): with early termination
-    # off their images equal the reference to rounding.
+    # off and the reference's interpolated table lookup their images equal the
+    # reference to rounding; with the default nearest-entry lookup, to one 8-bit level.
     cam = volcast.Camera.orbit(azimuth=10, elevation=30)
     ref = volcast.render(vol, cam, size=(32, 32), engine="reference").to_float()
     for engine in ["conventional", "streaming"]:
-        img = volcast.render(vol, cam, size=(32, 32), engine=engine, early_termination=None)
-        np.testing.assert_allclose(img.to_float(), ref, atol=2e-3, err_msg=engine)
+        for lookup, atol in [("linear", 2e-3), ("nearest", 1 / 255)]:
+            img = volcast.render(
+                vol, cam, size=(32, 32), engine=engine, early_termination=None,
+                table_lookup=lookup,
+            )
+            np.testing.assert_allclose(
+                img.to_float(), ref, atol=atol, err_msg=f"{engine} {lookup}"
+            )
 
 
 def test_renderer_keeps_its_options(vol):

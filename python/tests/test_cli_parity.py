@@ -61,6 +61,7 @@ def test_defaults_match_cli_defaults(cli, tmp_path):
         (dict(layout="bricked", huge_pages=False), ["--layout", "bricked", "--huge-pages", "off"]),
         (dict(block_trust=False), ["--block-trust", "off"]),
         (dict(gathers="instructions"), ["--gathers", "instructions"]),
+        (dict(table_lookup="linear"), ["--table-lookup", "linear"]),
     ],
 )
 def test_options_match_cli(cli, tmp_path, kwargs, flags):

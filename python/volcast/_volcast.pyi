@@ -247,7 +247,8 @@ def render(
     or bricked (bool), brick_size, huge_pages, prefetch, assignment ("static" / "dynamic"),
     pipeline ("split" / "fused"), producers, simd ("auto" / "scalar" / "avx2" /
     "avx512"), gathers ("auto" / "instructions" / "loads": how the AVX2 path fetches
-    voxels), emptiness ("opacity", "raw:N" or an int N).
+    voxels), table_lookup ("nearest" / "linear": the transfer-function table's entry
+    nearest a sample's value, or the two around it interpolated), emptiness ("opacity", "raw:N" or an int N).
 
     ``progress``, a callable, is called with (tiles done, tiles in the frame) on the
     calling thread while the render runs (at most every 50 ms, and once at the end with

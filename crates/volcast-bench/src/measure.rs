@@ -5,7 +5,7 @@
 use std::time::Instant;
 
 use volcast::frame::Frame;
-use volcast::options::{EngineKind, RenderOptions};
+use volcast::options::{EngineKind, RenderOptions, TableLookup};
 use volcast::{Camera, Renderer, Scene, Stats};
 
 /// One configuration being measured.
@@ -137,7 +137,7 @@ pub fn describe(o: &RenderOptions) -> String {
         _ => String::new(),
     };
     format!(
-        "{} k={} refine={} blocks={}{} {} prefetch={} {} tile={} leaf={}{}",
+        "{} k={} refine={} blocks={}{} {} prefetch={} {} tile={} leaf={} lookup={}{}",
         o.engine.name(),
         o.k,
         o.refine,
@@ -158,6 +158,10 @@ pub fn describe(o: &RenderOptions) -> String {
         et,
         o.tile_size,
         o.leaf_size,
+        match o.table_lookup {
+            TableLookup::Nearest => "nearest",
+            TableLookup::Linear => "linear",
+        },
         pipeline,
     )
 }

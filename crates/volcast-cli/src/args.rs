@@ -4,7 +4,7 @@ use anyhow::{anyhow, bail, Context, Result};
 use clap::Args;
 use volcast::camera::Orbit;
 use volcast::options::{
-    Approximation, Assignment, Emptiness, Gathers, Pipeline, Prop1Policy, SimdChoice,
+    Approximation, Assignment, Emptiness, Gathers, Pipeline, Prop1Policy, SimdChoice, TableLookup,
 };
 use volcast::{EngineKind, RenderOptions, VoxelType};
 use volcast_io::{LoadOptions, Loaded};
@@ -237,6 +237,11 @@ pub struct EngineArgs {
     /// instructions) or loads. The same pixels either way.
     #[arg(long, value_name = "auto|instructions|loads")]
     pub gathers: Option<String>,
+    /// How the fast engines classify a sample: nearest (the table entry nearest its
+    /// value, default) or linear (the two entries around it interpolated, as the
+    /// reference renderer; about 5 % slower).
+    #[arg(long, value_name = "nearest|linear")]
+    pub table_lookup: Option<String>,
     /// How the approximation finds a subtile's leaves: frustum (exact, default) or
     /// corners (the paper's literal four corner rays; can miss leaves).
     #[arg(long, value_name = "frustum|corners")]
@@ -383,6 +388,10 @@ impl EngineArgs {
         if let Some(v) = &self.gathers {
             o.gathers = Gathers::parse(v)
                 .ok_or_else(|| anyhow!("--gathers '{v}' must be auto, instructions or loads"))?;
+        }
+        if let Some(v) = &self.table_lookup {
+            o.table_lookup = TableLookup::parse(v)
+                .ok_or_else(|| anyhow!("--table-lookup '{v}' must be nearest or linear"))?;
         }
         if let Some(v) = &self.approximation {
             o.approximation = Approximation::parse(v)

@@ -251,6 +251,13 @@ fn configs(threads: usize) -> Vec<(&'static str, RenderOptions)> {
             }),
         ),
         (
+            "stream-linear",
+            s(RenderOptions {
+                table_lookup: volcast::options::TableLookup::Linear,
+                ..base.clone()
+            }),
+        ),
+        (
             "stream-norefine-nopf",
             s(RenderOptions {
                 refine: false,

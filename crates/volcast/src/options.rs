@@ -138,6 +138,27 @@ impl Gathers {
     }
 }
 
+/// How the fast kernels read the classification table at a sample's value.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TableLookup {
+    /// The entry nearest the value's table position: at most half an entry from it (a
+    /// 32nd of a grey level on 8-bit data). Unshaded frames 1.05× faster on foot and
+    /// engine, PSNR against the reference 0.1–0.2 dB lower (session 20).
+    Nearest,
+    /// The two entries around the position, interpolated, as the reference renderer.
+    Linear,
+}
+
+impl TableLookup {
+    pub fn parse(s: &str) -> Option<TableLookup> {
+        match s {
+            "nearest" => Some(TableLookup::Nearest),
+            "linear" => Some(TableLookup::Linear),
+            _ => None,
+        }
+    }
+}
+
 /// What makes an octree node empty.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Emptiness {
@@ -196,6 +217,9 @@ pub struct RenderOptions {
     /// How the AVX2 path fetches voxels and table entries (the AVX-512 path always uses
     /// its gather instructions): the same pixels either way.
     pub gathers: Gathers,
+    /// How the fast kernels read the classification table (the reference renderer
+    /// always interpolates).
+    pub table_lookup: TableLookup,
 }
 
 impl Default for RenderOptions {
@@ -236,6 +260,7 @@ impl Default for RenderOptions {
             huge_pages: true,
             block_trust: true,
             gathers: Gathers::Auto,
+            table_lookup: TableLookup::Nearest,
         }
     }
 }

@@ -7,7 +7,7 @@ use std::sync::Arc;
 
 use volcast::camera::Orbit;
 use volcast::kernel::{available_levels, SimdLevel};
-use volcast::options::SimdChoice;
+use volcast::options::{SimdChoice, TableLookup};
 use volcast::phantom::shepp_logan;
 use volcast::presets::preset;
 use volcast::{Camera, EngineKind, Mode, RenderOptions, Renderer, Scene, Stats, Volume};
@@ -143,6 +143,9 @@ fn same_samples(
                     threads: Some(2),
                     early_termination: None,
                     block_trust: false,
+                    // Interpolated classification is continuous in the value: the
+                    // positions' rounding moves a pixel by rounding, not by an entry.
+                    table_lookup: TableLookup::Linear,
                     ..base.clone()
                 };
                 let without = other(&with);

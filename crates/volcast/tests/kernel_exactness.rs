@@ -10,25 +10,34 @@ use kernel_support::*;
 use volcast::camera::Camera;
 use volcast::engine::reference;
 use volcast::kernel::{available_levels, KernelContext, VolumeLayout};
-use volcast::{phantom, presets, Lighting, Mode, Scene, Volume, VoxelData, VoxelType};
+use volcast::options::TableLookup;
+use volcast::{
+    phantom, presets, Lighting, Mode, RenderOptions, Scene, Volume, VoxelData, VoxelType,
+};
 
-/// Renders the scene with the reference and with the kernel in every available level and
-/// the given layouts; asserts at most one 8-bit level of difference.
+/// Renders the scene with the reference and with the kernel in every available level,
+/// the given layouts and both table lookups; asserts at most one 8-bit level of
+/// difference.
 fn check(scene: &Scene, camera: &Camera, layouts: &[VolumeLayout], what: &str) {
     let (want, _) = reference::render(scene, camera, None);
     for level in available_levels() {
         for layout in layouts {
-            let opts = options(level, None);
-            let ctx = KernelContext::with_layout(scene, &opts, layout);
-            assert_eq!(ctx.simd_level(), level);
-            let (got, _) = kernel_frame(&ctx, scene, camera);
-            let diff = want.max_channel_difference_8bit(&got, BG);
-            assert!(
-                diff <= 1,
-                "{what}: {} {} differs by {diff}/255",
-                level.name(),
-                layout.name()
-            );
+            for lookup in [TableLookup::Nearest, TableLookup::Linear] {
+                let opts = RenderOptions {
+                    table_lookup: lookup,
+                    ..options(level, None)
+                };
+                let ctx = KernelContext::with_layout(scene, &opts, layout);
+                assert_eq!(ctx.simd_level(), level);
+                let (got, _) = kernel_frame(&ctx, scene, camera);
+                let diff = want.max_channel_difference_8bit(&got, BG);
+                assert!(
+                    diff <= 1,
+                    "{what}: {} {} {lookup:?} differs by {diff}/255",
+                    level.name(),
+                    layout.name()
+                );
+            }
         }
     }
 }

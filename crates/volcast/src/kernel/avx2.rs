@@ -593,6 +593,89 @@ unsafe fn load_alpha_rgb(i: __m256i, t: *const [u32; 2]) -> [__m256i; 4] {
     ]
 }
 
+/// The packed colour of a batch's lanes, as its opacity lookup left it.
+#[derive(Clone, Copy)]
+enum Colour {
+    /// One entry per lane (nearest lookup).
+    Entry(__m256i),
+    /// Entries `i` and `i + 1`, to interpolate at the weight held beside them.
+    Pair(__m256i, __m256i, __m256),
+    /// Not fetched yet: gathered at (`i`, weight) for the lanes that turn out to have
+    /// opacity.
+    Later(__m256i, __m256),
+}
+
+/// The table entry nearest each lane's position `x` (clamped like [`table_pos`]'s).
+#[target_feature(enable = "avx2,fma,popcnt,bmi1")]
+#[inline]
+fn nearest_entry(x: __m256) -> __m256i {
+    // max first: NaN becomes 0. The conversion rounds to nearest, ties to even (the
+    // rounding mode Rust leaves set), as the scalar path's. Adding ½ and truncating
+    // instead, two instructions on the position's dependency chain, made frames 1.02×
+    // slower on foot and engine (session 20).
+    let x = _mm256_min_ps(
+        _mm256_max_ps(x, _mm256_setzero_ps()),
+        _mm256_set1_ps((LUT_SIZE - 1) as f32),
+    );
+    _mm256_cvtps_epi32(x)
+}
+
+/// Opacity and packed colour of entry `i` per lane: by one 8-byte load per lane
+/// (`loads`) or by two 64-bit gathers of the interleaved table. Every lane's index must
+/// be in the table.
+#[target_feature(enable = "avx2,fma,popcnt,bmi1")]
+#[inline]
+unsafe fn nearest_alpha_rgb(loads: bool, m: Mask, i: __m256i, t: &[[u32; 2]]) -> (__m256, __m256i) {
+    debug_assert_eq!(t.len(), LUT_SIZE + 1);
+    let t = t.as_ptr();
+    let (y0, y1) = if loads {
+        let ix = lanes(i);
+        let two = |a: usize, b: usize| {
+            let lo = _mm_loadl_epi64(t.add(ix[a] as usize) as *const _);
+            _mm_castpd_si128(_mm_loadh_pd(
+                _mm_castsi128_pd(lo),
+                t.add(ix[b] as usize) as *const f64,
+            ))
+        };
+        // Lanes 0, 1, 4, 5 and 2, 3, 6, 7: the shuffles below keep each half's order.
+        (
+            _mm256_set_m128i(two(4, 5), two(0, 1)),
+            _mm256_set_m128i(two(6, 7), two(2, 3)),
+        )
+    } else {
+        let z = _mm256_setzero_si256();
+        let mlo = _mm256_cvtepi32_epi64(_mm256_castsi256_si128(m));
+        let mhi = _mm256_cvtepi32_epi64(_mm256_extracti128_si256::<1>(m));
+        let g = |i: __m128i, m: __m256i| _mm256_mask_i32gather_epi64::<8>(z, t as *const _, i, m);
+        // Lanes 0–3 and 4–7; permuted so that the shuffles give lanes in order.
+        let lo = g(_mm256_castsi256_si128(i), mlo);
+        let hi = g(_mm256_extracti128_si256::<1>(i), mhi);
+        (
+            _mm256_permute2x128_si256::<0x20>(lo, hi),
+            _mm256_permute2x128_si256::<0x31>(lo, hi),
+        )
+    };
+    let (y0, y1) = (_mm256_castsi256_ps(y0), _mm256_castsi256_ps(y1));
+    (
+        _mm256_shuffle_ps::<0b10_00_10_00>(y0, y1),
+        _mm256_castps_si256(_mm256_shuffle_ps::<0b11_01_11_01>(y0, y1)),
+    )
+}
+
+/// Colour channels of packed entries, in units of 1/1023.
+#[target_feature(enable = "avx2,fma,popcnt,bmi1")]
+#[inline]
+fn rgb_channels(c: __m256i) -> [__m256; 3] {
+    let q = _mm256_set1_epi32(1023);
+    let ch = |s: i32| {
+        _mm256_cvtepi32_ps(_mm256_and_si256(
+            _mm256_srlv_epi32(c, _mm256_set1_epi32(s)),
+            q,
+        ))
+    };
+    [ch(0), ch(10), ch(20)]
+}
+
 /// Colour channels from packed entries `a` and `b`, interpolated at `w`.
 #[target_feature(enable = "avx2,fma,popcnt,bmi1")]
 #[inline]
@@ -1060,6 +1143,7 @@ unsafe fn run_with<const K: u8, const M: u8, const G: bool>(
     let mut trusted = 0u32;
     // A batch whose voxels are fetched, composited in the next turn.
     let mut held: Option<Fetched> = None;
+    let nearest = sh.nearest;
 
     loop {
         // The next batch with lanes left, its voxels fetched; `None` at the ray's end.
@@ -1135,17 +1219,23 @@ unsafe fn run_with<const K: u8, const M: u8, const G: bool>(
             best = _mm256_blendv_ps(best, _mm256_max_ps(value, best), _mm256_castsi256_ps(m));
             continue;
         }
-        let (ti, tw) = table_pos(
-            _mm256_mul_ps(_mm256_sub_ps(value, lo), scale),
-            (LUT_SIZE - 1) as f32,
-            (LUT_SIZE - 2) as i32,
-        );
-        let (alpha, colour) = if G {
-            let [a0, c0, a1, c1] = load_alpha_rgb(ti, sh.alpha_rgb10.as_ptr());
-            let alpha = lerp(_mm256_castsi256_ps(a0), _mm256_castsi256_ps(a1), tw);
-            (alpha, Some((c0, c1)))
-        } else {
-            (lookup_alpha(m, ti, tw, chan[3]), None)
+        let x = _mm256_mul_ps(_mm256_sub_ps(value, lo), scale);
+        let pos = || table_pos(x, (LUT_SIZE - 1) as f32, (LUT_SIZE - 2) as i32);
+        let (alpha, colour) = match (nearest, G) {
+            (true, _) => {
+                let (a, c) = nearest_alpha_rgb(G, m, nearest_entry(x), &sh.alpha_rgb10);
+                (a, Colour::Entry(c))
+            }
+            (false, true) => {
+                let (ti, tw) = pos();
+                let [a0, c0, a1, c1] = load_alpha_rgb(ti, sh.alpha_rgb10.as_ptr());
+                let alpha = lerp(_mm256_castsi256_ps(a0), _mm256_castsi256_ps(a1), tw);
+                (alpha, Colour::Pair(c0, c1, tw))
+            }
+            (false, false) => {
+                let (ti, tw) = pos();
+                (lookup_alpha(m, ti, tw, chan[3]), Colour::Later(ti, tw))
+            }
         };
         // Lanes with a value (NaN is missing data, only in float volumes) and some
         // opacity.
@@ -1160,8 +1250,9 @@ unsafe fn run_with<const K: u8, const M: u8, const G: bool>(
             continue;
         }
         let mut rgb = match colour {
-            Some((c0, c1)) => unpack_rgb(c0, c1, tw),
-            None => lookup_rgb(am, ti, tw, sh.rgb10.as_ptr()),
+            Colour::Entry(c) => rgb_channels(c),
+            Colour::Pair(c0, c1, tw) => unpack_rgb(c0, c1, tw),
+            Colour::Later(ti, tw) => lookup_rgb(am, ti, tw, sh.rgb10.as_ptr()),
         };
         if shaded {
             // Shading adds a specular term: it needs the colour itself.

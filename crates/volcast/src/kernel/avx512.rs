@@ -354,6 +354,42 @@ unsafe fn gather_pairs(m: __mmask16, i: __m512i, t: *const u32) -> (__m512i, __m
     )
 }
 
+/// The table entry nearest each lane's position `x` (clamped like [`table_pos`]'s).
+#[target_feature(enable = "avx512f,avx2,fma,popcnt,bmi1")]
+#[inline]
+fn nearest_entry(x: __m512) -> __m512i {
+    // max first: NaN becomes 0. The conversion rounds to nearest, ties to even, as the
+    // scalar path's (the AVX2 path's measurement).
+    let x = _mm512_min_ps(
+        _mm512_max_ps(x, _mm512_setzero_ps()),
+        _mm512_set1_ps((LUT_SIZE - 1) as f32),
+    );
+    _mm512_cvtps_epi32(x)
+}
+
+/// Opacity and packed colour of entry `i` per lane of `m` (zero elsewhere): the
+/// interleaved table read as 32-bit pairs by [`gather_pairs`], at index `2i`.
+#[target_feature(enable = "avx512f,avx2,fma,popcnt,bmi1")]
+#[inline]
+unsafe fn nearest_alpha_rgb(m: __mmask16, i: __m512i, t: &[[u32; 2]]) -> (__m512, __m512i) {
+    debug_assert_eq!(t.len(), LUT_SIZE + 1);
+    let (a, c) = gather_pairs(m, _mm512_add_epi32(i, i), t.as_ptr() as *const u32);
+    (_mm512_castsi512_ps(a), c)
+}
+
+/// Colour channels of packed entries, in units of 1/1023.
+#[target_feature(enable = "avx512f,avx2,fma,popcnt,bmi1")]
+#[inline]
+fn rgb_channels(c: __m512i) -> [__m512; 3] {
+    let q = _mm512_set1_epi32(1023);
+    let f = |x: __m512i| _mm512_cvtepi32_ps(_mm512_and_si512(x, q));
+    [
+        f(c),
+        f(_mm512_srli_epi32::<10>(c)),
+        f(_mm512_srli_epi32::<20>(c)),
+    ]
+}
+
 /// Opacity at table position `(i, w)`.
 #[target_feature(enable = "avx512f,avx2,fma,popcnt,bmi1")]
 #[inline]
@@ -781,6 +817,7 @@ unsafe fn run<const K: u8, const M: u8>(
     let mut trusted = 0u32;
     // A batch whose voxels are fetched, composited in the next turn.
     let mut held: Option<Fetched> = None;
+    let nearest = sh.nearest;
     let iota = _mm512_setr_ps(
         0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0, 10.0, 11.0, 12.0, 13.0, 14.0, 15.0,
     );
@@ -913,12 +950,15 @@ unsafe fn run<const K: u8, const M: u8>(
             best = _mm512_mask_max_ps(best, m, value, best);
             continue;
         }
-        let (ti, tw) = table_pos(
-            _mm512_mul_ps(_mm512_sub_ps(value, lo), scale),
-            (LUT_SIZE - 1) as f32,
-            (LUT_SIZE - 2) as i32,
-        );
-        let alpha = lookup_alpha(m, ti, tw, chan[3]);
+        let x = _mm512_mul_ps(_mm512_sub_ps(value, lo), scale);
+        // Nearest: the entries' colours; interpolated: where to read them.
+        let (alpha, colour) = if nearest {
+            let (a, c) = nearest_alpha_rgb(m, nearest_entry(x), &sh.alpha_rgb10);
+            (a, Ok(c))
+        } else {
+            let (ti, tw) = table_pos(x, (LUT_SIZE - 1) as f32, (LUT_SIZE - 2) as i32);
+            (lookup_alpha(m, ti, tw, chan[3]), Err((ti, tw)))
+        };
         // Lanes with a value (NaN is missing data; integer voxels have none) and some
         // opacity.
         let live = match K {
@@ -929,7 +969,10 @@ unsafe fn run<const K: u8, const M: u8>(
         if am == 0 {
             continue;
         }
-        let mut rgb = lookup_rgb(am, ti, tw, sh.rgb10.as_ptr());
+        let mut rgb = match colour {
+            Ok(c) => rgb_channels(c),
+            Err((ti, tw)) => lookup_rgb(am, ti, tw, sh.rgb10.as_ptr()),
+        };
         if shaded {
             // Shading adds a specular term: it needs the colour itself.
             let unit = _mm512_set1_ps(1.0 / 1023.0);

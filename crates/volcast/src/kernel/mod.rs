@@ -19,7 +19,7 @@ use std::sync::{Arc, OnceLock};
 
 use crate::camera::Ray;
 use crate::classify::ClassificationTable;
-use crate::options::RenderOptions;
+use crate::options::{RenderOptions, TableLookup};
 use crate::ray::{clipped_samples, index_point, RaySpan};
 use crate::refine::{BitTable, LeafHash, HASH_PRIME};
 use crate::scene::{Mode, Scene};
@@ -164,8 +164,12 @@ pub(crate) struct Shared {
     /// The quantisation moves a composited channel by at most 0.5/1023.
     pub rgb10: Arc<Vec<u32>>,
     /// Opacity (f32 bits) and `rgb10` side by side per entry: one 16-byte load reads
-    /// entries `i` and `i + 1` of both, where gathers are emulated by loads.
+    /// entries `i` and `i + 1` of both, where gathers are emulated by loads, and one
+    /// 8-byte load (or 64-bit gather) entry `i` for the nearest lookup.
     pub alpha_rgb10: Arc<Vec<[u32; 2]>>,
+    /// Classify by the entry nearest a value's table position instead of interpolating
+    /// (`RenderOptions::table_lookup`).
+    pub nearest: bool,
     pub light: Option<Arc<LightF32>>,
     /// Stop once the transmittance falls to this (`1 − threshold`).
     pub t_min: Option<f32>,
@@ -534,6 +538,7 @@ impl<'a> KernelContext<'a> {
             scale: table.scale() as f32,
             rgb10: tables.rgb10.clone(),
             alpha_rgb10: tables.alpha_rgb10.clone(),
+            nearest: options.table_lookup == TableLookup::Nearest,
             chan: tables.chan.clone(),
             light: tables.light.clone(),
             t_min: options.early_termination.map(|t| (1.0 - t) as f32),

@@ -68,6 +68,11 @@ fn corners<T: Native>(data: &[T], v: &View, o: usize, f: [f32; 3]) -> f32 {
 #[inline(always)]
 pub(crate) fn classify(sh: &Shared, v: f32) -> [f32; 4] {
     let x = ((v - sh.lo) * sh.scale).clamp(0.0, (LUT_SIZE - 1) as f32);
+    if sh.nearest {
+        // Ties to even, as the SIMD paths' conversions round.
+        let i = x.round_ties_even() as usize;
+        return [0, 1, 2, 3].map(|c| sh.chan[c][i]);
+    }
     let i = (x as usize).min(LUT_SIZE - 2);
     let w = x - i as f32;
     let mut out = [0.0; 4];
