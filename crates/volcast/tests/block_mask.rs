@@ -155,10 +155,15 @@ fn same_samples(
                 assert_eq!(sa.samples_evaluated, sb.samples_evaluated, "{what}");
                 seen(level, &sa, &sb);
                 // The same samples, but batches start at other samples, and a batch's
-                // positions step in f32 from its first: they differ by rounding.
+                // positions step in f32 from its first: they differ by rounding. The
+                // AVX2 path rounds 8-bit voxels' x weights to 2⁻¹⁴, so a position's
+                // rounding can move a value by a weight step (at most 255 · 2⁻¹⁴ of a
+                // grey level): frames measured up to 2e-4 apart there, 1e-4 elsewhere.
+                let tolerance = if level == SimdLevel::Avx2 { 5e-4 } else { 1e-4 };
                 for (p, q) in a.pixels().iter().zip(b.pixels()) {
                     for c in 0..4 {
-                        assert!((p[c] - q[c]).abs() <= 1e-4, "{what}: {p:?} vs {q:?}");
+                        let d = (p[c] - q[c]).abs();
+                        assert!(d <= tolerance, "{what}: {p:?} vs {q:?}");
                     }
                 }
             }

@@ -482,11 +482,38 @@ unsafe fn trilinear<const K: u8, const G: bool>(
     off: __m256i,
     f: [__m256; 3],
 ) -> __m256 {
+    trilinear_with::<K, G, true>(g, v, m, off, f)
+}
+
+/// [`trilinear`], with 8-bit voxels interpolated along x in fixed point (`FX`, as the
+/// values are) or in f32 (as the gradients' samples are: [`differences_u8_linear`]
+/// computes them so, and both of `shade`'s paths must agree).
+#[target_feature(enable = "avx2,fma,popcnt,bmi1")]
+#[inline]
+unsafe fn trilinear_with<const K: u8, const G: bool, const FX: bool>(
+    g: &Geo,
+    v: &View,
+    m: Mask,
+    off: __m256i,
+    f: [__m256; 3],
+) -> __m256 {
     if K != F32 && g.check {
         let last = _mm256_add_epi32(off, g.dyz);
         if bits(_mm256_and_si256(m, _mm256_cmpgt_epi32(last, g.safe))) != 0 {
             return trilinear_cold(v, m, off, f);
         }
+    }
+    if K == U8 && FX {
+        let [_, dy, dz, dyz] = g.step;
+        let words = if G {
+            load_rows::<1>(g, [0, dy, dz, dyz], &voxel_lanes(g, off))
+        } else {
+            [0, dy, dz, dyz].map(|e| {
+                let o = _mm256_add_epi32(off, _mm256_set1_epi32(e as i32));
+                _mm256_mask_i32gather_epi32::<1>(_mm256_setzero_si256(), g.ptr as *const _, o, m)
+            })
+        };
+        return trilinear_u8_words::<0>(words, f);
     }
     let ((a0, a1), (b0, b1), (c0, c1), (d0, d1)) = if G {
         let [a, b, c, d] = pairs_loads::<K>(g, &voxel_lanes(g, off));
@@ -504,6 +531,38 @@ unsafe fn trilinear<const K: u8, const G: bool>(
     let c01 = lerp(c0, c1, f[0]);
     let c11 = lerp(d0, d1, f[0]);
     lerp(lerp(c00, c10, f[1]), lerp(c01, c11, f[1]), f[2])
+}
+
+/// Weight 1 of the 8-bit path's x step, in fixed point: 14 bits, so that a weight pair
+/// fits two signed 16-bit lanes and a voxel times a weight (at most 255 · 2¹⁴) an i32.
+const ONE_FX: f32 = 16384.0;
+
+/// Trilinear interpolation of 8-bit voxels from the 32-bit words of a cell's four rows
+/// (rows y, y + 1 at z and z + 1; voxel x in byte `X` of each word, x + 1 in the next):
+/// along x in fixed point, one `vpmaddwd` per row after a byte shuffle widens voxels x
+/// and x + 1 to 16 bits in place, then along y and z in f32. Two fewer instructions per
+/// row than widening each voxel to f32 and interpolating: frames about 1.02 / 1.01 /
+/// 1.01 / 1.01 faster unshaded, 1.006 / 1.003 / 1.004 / 1.012 shaded (session 20). The x weight is rounded to 2⁻¹⁴, so values move
+/// by at most 255 · 2⁻¹⁵ of a grey level (the AVX-512 and scalar paths interpolate in
+/// f32 throughout).
+#[target_feature(enable = "avx2,fma,popcnt,bmi1")]
+#[inline]
+fn trilinear_u8_words<const X: i8>(w: [__m256i; 4], f: [__m256; 3]) -> __m256 {
+    let (a, b, c, d) = (X, X + 1, X + 4, X + 5);
+    let (e, g, h, i) = (X + 8, X + 9, X + 12, X + 13);
+    #[rustfmt::skip]
+    let widen = _mm256_setr_epi8(
+        a, -1, b, -1, c, -1, d, -1, e, -1, g, -1, h, -1, i, -1,
+        a, -1, b, -1, c, -1, d, -1, e, -1, g, -1, h, -1, i, -1,
+    );
+    let fx = _mm256_cvtps_epi32(_mm256_mul_ps(f[0], _mm256_set1_ps(ONE_FX)));
+    let wx = _mm256_or_si256(
+        _mm256_sub_epi32(_mm256_set1_epi32(ONE_FX as i32), fx),
+        _mm256_slli_epi32::<16>(fx),
+    );
+    let r = w.map(|w| _mm256_cvtepi32_ps(_mm256_madd_epi16(_mm256_shuffle_epi8(w, widen), wx)));
+    let v = lerp(lerp(r[0], r[1], f[1]), lerp(r[2], r[3], f[1]), f[2]);
+    _mm256_mul_ps(v, _mm256_set1_ps(1.0 / ONE_FX))
 }
 
 #[cold]
@@ -861,17 +920,12 @@ fn bilerp(a: __m256, b: __m256, c: __m256, d: __m256, f: [__m256; 3]) -> __m256 
     lerp(lerp(a, b, f[1]), lerp(c, d, f[1]), f[2])
 }
 
-/// The trilinear value from [`early_rows`] (the same arithmetic as [`trilinear`]).
+/// The trilinear value from [`early_rows`] (the same arithmetic as [`trilinear`]: voxel
+/// x is each row's byte 1).
 #[target_feature(enable = "avx2,fma,popcnt,bmi1")]
 #[inline]
 fn value_from_rows(r: [__m256i; 4], f: [__m256; 3]) -> __m256 {
-    bilerp(
-        along_x(r[0], 1, f[0]),
-        along_x(r[1], 1, f[0]),
-        along_x(r[2], 1, f[0]),
-        along_x(r[3], 1, f[0]),
-        f,
-    )
+    trilinear_u8_words::<1>(r, f)
 }
 
 /// Central differences `T(p + e_a) − T(p − e_a)` from the cells' [`early_rows`] and
@@ -986,7 +1040,7 @@ unsafe fn shade<const K: u8, const G: bool>(
             let mut ff = f;
             cc[a] = ca;
             ff[a] = fa;
-            val[s] = trilinear::<K, G>(g, v, m, offset::<G>(g, m, cc), ff);
+            val[s] = trilinear_with::<K, G, false>(g, v, m, offset::<G>(g, m, cc), ff);
         }
         grad[a] = _mm256_mul_ps(
             _mm256_sub_ps(val[0], val[1]),
