@@ -508,8 +508,8 @@ unsafe fn trilinear_with<const K: u8, const G: bool, const FX: bool>(
         let words = if G {
             load_rows::<1>(g, [0, dy, dz, dyz], &voxel_lanes(g, off))
         } else {
-            [0, dy, dz, dyz].map(|e| {
-                let o = _mm256_add_epi32(off, _mm256_set1_epi32(e as i32));
+            let at = |e: __m256i| _mm256_add_epi32(off, e);
+            [off, at(g.dy), at(g.dz), at(g.dyz)].map(|o| {
                 _mm256_mask_i32gather_epi32::<1>(_mm256_setzero_si256(), g.ptr as *const _, o, m)
             })
         };
@@ -739,14 +739,8 @@ fn rgb_channels(c: __m256i) -> [__m256; 3] {
 #[target_feature(enable = "avx2,fma,popcnt,bmi1")]
 #[inline]
 fn unpack_rgb(a: __m256i, b: __m256i, w: __m256) -> [__m256; 3] {
-    let q = _mm256_set1_epi32(1023);
-    let ch = |x: __m256i, s: i32| {
-        _mm256_cvtepi32_ps(_mm256_and_si256(
-            _mm256_srlv_epi32(x, _mm256_set1_epi32(s)),
-            q,
-        ))
-    };
-    [0, 10, 20].map(|s| lerp(ch(a, s), ch(b, s), w))
+    let (a, b) = (rgb_channels(a), rgb_channels(b));
+    [0, 1, 2].map(|k| lerp(a[k], b[k], w))
 }
 
 /// Straight colour from the packed 10-10-10 table, in units of 1/1023 (callers fold the

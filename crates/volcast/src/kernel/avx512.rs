@@ -382,6 +382,7 @@ unsafe fn nearest_alpha_rgb(m: __mmask16, i: __m512i, t: &[[u32; 2]]) -> (__m512
 #[inline]
 fn rgb_channels(c: __m512i) -> [__m512; 3] {
     let q = _mm512_set1_epi32(1023);
+    // Shifts by immediates: no shift-count vectors held in registers.
     let f = |x: __m512i| _mm512_cvtepi32_ps(_mm512_and_si512(x, q));
     [
         f(c),
@@ -404,22 +405,8 @@ unsafe fn lookup_alpha(m: __mmask16, i: __m512i, w: __m512, t: *const f32) -> __
 #[inline]
 unsafe fn lookup_rgb(m: __mmask16, i: __m512i, w: __m512, t: *const u32) -> [__m512; 3] {
     let (a, b) = gather_pairs(m, i, t);
-    let q = _mm512_set1_epi32(1023);
-    // Shifts by immediates: no shift-count vectors held in registers.
-    let f = |x: __m512i| _mm512_cvtepi32_ps(_mm512_and_si512(x, q));
-    [
-        lerp(f(a), f(b), w),
-        lerp(
-            f(_mm512_srli_epi32::<10>(a)),
-            f(_mm512_srli_epi32::<10>(b)),
-            w,
-        ),
-        lerp(
-            f(_mm512_srli_epi32::<20>(a)),
-            f(_mm512_srli_epi32::<20>(b)),
-            w,
-        ),
-    ]
+    let (a, b) = (rgb_channels(a), rgb_channels(b));
+    [0, 1, 2].map(|k| lerp(a[k], b[k], w))
 }
 
 /// Slots of the refining hash for cells `c`; lanes whose bit is set.
