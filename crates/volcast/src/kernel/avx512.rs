@@ -354,6 +354,16 @@ unsafe fn gather_pairs(m: __mmask16, i: __m512i, t: *const u32) -> (__m512i, __m
     )
 }
 
+/// The packed colour of a batch's lanes, as its opacity lookup left it.
+#[derive(Clone, Copy)]
+enum Colour {
+    /// One entry per lane (nearest lookup).
+    Entry(__m512i),
+    /// Not fetched yet: gathered at (`i`, weight) for the lanes that turn out to have
+    /// opacity (interpolated lookup).
+    Later(__m512i, __m512),
+}
+
 /// The table entry nearest each lane's position `x` (clamped like [`table_pos`]'s).
 #[target_feature(enable = "avx512f,avx2,fma,popcnt,bmi1")]
 #[inline]
@@ -938,13 +948,12 @@ unsafe fn run<const K: u8, const M: u8>(
             continue;
         }
         let x = _mm512_mul_ps(_mm512_sub_ps(value, lo), scale);
-        // Nearest: the entries' colours; interpolated: where to read them.
         let (alpha, colour) = if nearest {
             let (a, c) = nearest_alpha_rgb(m, nearest_entry(x), &sh.alpha_rgb10);
-            (a, Ok(c))
+            (a, Colour::Entry(c))
         } else {
             let (ti, tw) = table_pos(x, (LUT_SIZE - 1) as f32, (LUT_SIZE - 2) as i32);
-            (lookup_alpha(m, ti, tw, chan[3]), Err((ti, tw)))
+            (lookup_alpha(m, ti, tw, chan[3]), Colour::Later(ti, tw))
         };
         // Lanes with a value (NaN is missing data; integer voxels have none) and some
         // opacity.
@@ -957,8 +966,8 @@ unsafe fn run<const K: u8, const M: u8>(
             continue;
         }
         let mut rgb = match colour {
-            Ok(c) => rgb_channels(c),
-            Err((ti, tw)) => lookup_rgb(am, ti, tw, sh.rgb10.as_ptr()),
+            Colour::Entry(c) => rgb_channels(c),
+            Colour::Later(ti, tw) => lookup_rgb(am, ti, tw, sh.rgb10.as_ptr()),
         };
         if shaded {
             // Shading adds a specular term: it needs the colour itself.
